@@ -1,0 +1,2 @@
+//! `hmd2`: the command-line tool.
+fn main() {}

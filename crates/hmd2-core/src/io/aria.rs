@@ -1,0 +1,502 @@
+//! Project Aria MPS outputs (DESIGN.md §3.1), read as `projectaria_tools` reads them.
+//!
+//! - `closed_loop_trajectory.csv`: columns by name (extra columns ignored); pose
+//!   `T_world_device` with quaternion **xyzw** (`qx_world_device … qw_world_device`).
+//! - `semidense_points.csv.gz` or the older `global_points.csv.gz`: `px_world, py_world, pz_world,
+//!   inv_dist_std, dist_std`; [`ConfidenceFilter`] keeps `inv_dist_std < 0.001 && dist_std < 0.05`
+//!   by default (projectaria_tools' `filter_points_from_confidence`).
+//! - MPS folders: `slam/` (current) or `trajectory/` (older).
+
+use std::io::Read;
+use std::path::{Path, PathBuf};
+
+use glam::Vec3;
+
+use crate::error::{Error, ErrorKind, Location, Result};
+use crate::io::open_maybe_gz;
+use crate::transform::Iso3;
+
+/// A device trajectory from `closed_loop_trajectory.csv`.
+#[derive(Debug, Clone, PartialEq)]
+#[allow(non_snake_case)]
+pub struct Trajectory {
+    /// `tracking_timestamp_us`, strictly increasing.
+    pub timestamps_us: Vec<i64>,
+    /// `T_world_device` per row.
+    pub T_world_device: Vec<Iso3>,
+    /// `quality_score` per row (1.0 where the column is absent).
+    pub quality_score: Vec<f32>,
+    /// `gravity_{x,y,z}_world` per row (m/s²; `(0, 0, −9.81)` for a Z-up world), if present.
+    pub gravity_world: Option<Vec<Vec3>>,
+}
+
+impl Trajectory {
+    pub fn len(&self) -> usize {
+        self.timestamps_us.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.timestamps_us.is_empty()
+    }
+
+    /// Seconds since the first sample.
+    pub fn times_s(&self) -> Vec<f64> {
+        let t0 = self.timestamps_us.first().copied().unwrap_or(0);
+        self.timestamps_us
+            .iter()
+            .map(|&t| (t - t0) as f64 * 1e-6)
+            .collect()
+    }
+
+    pub fn duration_s(&self) -> f64 {
+        match (self.timestamps_us.first(), self.timestamps_us.last()) {
+            (Some(a), Some(b)) => (b - a) as f64 * 1e-6,
+            _ => 0.0,
+        }
+    }
+
+    /// Mean sample rate (Hz).
+    pub fn rate_hz(&self) -> f64 {
+        if self.len() < 2 {
+            0.0
+        } else {
+            (self.len() - 1) as f64 / self.duration_s()
+        }
+    }
+}
+
+/// Semi-dense SLAM points with their uncertainties (raw, unfiltered).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct PointCloud {
+    /// World positions (m).
+    pub positions: Vec<Vec3>,
+    /// Inverse-distance standard deviation (1/m).
+    pub inv_dist_std: Vec<f32>,
+    /// Distance standard deviation (m).
+    pub dist_std: Vec<f32>,
+}
+
+/// The confidence filter; a point passes when both values are strictly below the thresholds.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ConfidenceFilter {
+    pub max_inv_dist_std: f32,
+    pub max_dist_std: f32,
+}
+
+impl Default for ConfidenceFilter {
+    /// projectaria_tools' defaults: `inv_dist_std < 0.001`, `dist_std < 0.05`.
+    fn default() -> Self {
+        Self {
+            max_inv_dist_std: 0.001,
+            max_dist_std: 0.05,
+        }
+    }
+}
+
+impl ConfidenceFilter {
+    /// Keeps every point.
+    pub const NONE: ConfidenceFilter = ConfidenceFilter {
+        max_inv_dist_std: f32::INFINITY,
+        max_dist_std: f32::INFINITY,
+    };
+
+    pub fn passes(&self, inv_dist_std: f32, dist_std: f32) -> bool {
+        inv_dist_std < self.max_inv_dist_std && dist_std < self.max_dist_std
+    }
+}
+
+impl PointCloud {
+    pub fn len(&self) -> usize {
+        self.positions.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.positions.is_empty()
+    }
+
+    /// Positions of the points that pass `filter`.
+    pub fn filtered(&self, filter: ConfidenceFilter) -> Vec<Vec3> {
+        self.positions
+            .iter()
+            .zip(self.inv_dist_std.iter().zip(&self.dist_std))
+            .filter(|(_, (&i, &d))| filter.passes(i, d))
+            .map(|(p, _)| *p)
+            .collect()
+    }
+}
+
+/// Column lookup by header name, with errors that name the file and the column.
+struct Columns {
+    path: PathBuf,
+    names: Vec<String>,
+}
+
+impl Columns {
+    fn new(path: &Path, headers: &csv::StringRecord) -> Self {
+        Self {
+            path: path.to_path_buf(),
+            names: headers.iter().map(|s| s.trim().to_string()).collect(),
+        }
+    }
+
+    fn find(&self, name: &str) -> Option<usize> {
+        self.names.iter().position(|n| n == name)
+    }
+
+    fn require(&self, name: &str) -> Result<usize> {
+        self.find(name).ok_or_else(|| {
+            Error::data(
+                &self.path,
+                Location::Field(format!("column `{name}`")),
+                ErrorKind::Missing,
+                "required column is absent from the header",
+            )
+        })
+    }
+}
+
+fn csv_error(path: &Path, e: csv::Error) -> Error {
+    let line = e.position().map(|p| p.line());
+    let at = line.map_or(Location::Whole, Location::Line);
+    match e.kind() {
+        csv::ErrorKind::UnequalLengths {
+            expected_len, len, ..
+        } => Error::data(
+            path,
+            at,
+            ErrorKind::Truncated,
+            format!("row has {len} fields, the header has {expected_len}"),
+        ),
+        csv::ErrorKind::Io(_) => Error::data(
+            path,
+            at,
+            ErrorKind::Truncated,
+            format!("cannot read on: {e}"),
+        ),
+        _ => Error::data(path, at, ErrorKind::Syntax, e.to_string()),
+    }
+}
+
+fn field<T: std::str::FromStr>(
+    path: &Path,
+    rec: &csv::StringRecord,
+    col: usize,
+    name: &str,
+) -> Result<T> {
+    let line = rec.position().map_or(0, |p| p.line());
+    let s = rec.get(col).unwrap_or("").trim();
+    s.parse::<T>().map_err(|_| {
+        Error::data(
+            path,
+            Location::Line(line),
+            ErrorKind::Syntax,
+            format!("column `{name}`: `{s}` is not a number"),
+        )
+    })
+}
+
+fn finite(path: &Path, rec: &csv::StringRecord, v: f64, name: &str) -> Result<f32> {
+    if v.is_finite() {
+        Ok(v as f32)
+    } else {
+        let line = rec.position().map_or(0, |p| p.line());
+        Err(Error::data(
+            path,
+            Location::Line(line),
+            ErrorKind::NotFinite,
+            format!("column `{name}` is {v}"),
+        ))
+    }
+}
+
+fn reader(path: &Path) -> Result<csv::Reader<Box<dyn Read>>> {
+    Ok(csv::ReaderBuilder::new()
+        .has_headers(true)
+        .flexible(false)
+        .from_reader(open_maybe_gz(path)?))
+}
+
+/// Reads `closed_loop_trajectory.csv` (or `.csv.gz`).
+pub fn read_trajectory(path: &Path) -> Result<Trajectory> {
+    let mut rdr = reader(path)?;
+    let headers = rdr.headers().map_err(|e| csv_error(path, e))?.clone();
+    let cols = Columns::new(path, &headers);
+    let t_col = cols.require("tracking_timestamp_us")?;
+    let pos_names = ["tx_world_device", "ty_world_device", "tz_world_device"];
+    let quat_names = [
+        "qx_world_device",
+        "qy_world_device",
+        "qz_world_device",
+        "qw_world_device",
+    ];
+    let mut pos_cols = [0usize; 3];
+    for (c, n) in pos_cols.iter_mut().zip(pos_names) {
+        *c = cols.require(n)?;
+    }
+    let mut quat_cols = [0usize; 4];
+    for (c, n) in quat_cols.iter_mut().zip(quat_names) {
+        *c = cols.require(n)?;
+    }
+    let quality_col = cols.find("quality_score");
+    let gravity_cols =
+        ["gravity_x_world", "gravity_y_world", "gravity_z_world"].map(|n| cols.find(n));
+    let has_gravity = gravity_cols.iter().all(Option::is_some);
+
+    let mut traj = Trajectory {
+        timestamps_us: Vec::new(),
+        T_world_device: Vec::new(),
+        quality_score: Vec::new(),
+        gravity_world: has_gravity.then(Vec::new),
+    };
+    let mut rec = csv::StringRecord::new();
+    while rdr.read_record(&mut rec).map_err(|e| csv_error(path, e))? {
+        let line = rec.position().map_or(0, |p| p.line());
+        let t: i64 = field(path, &rec, t_col, "tracking_timestamp_us")?;
+        if let Some(&prev) = traj.timestamps_us.last() {
+            if t <= prev {
+                return Err(Error::data(
+                    path,
+                    Location::Line(line),
+                    ErrorKind::NonMonotonic,
+                    format!("tracking_timestamp_us {t} is not after the previous row's {prev}"),
+                ));
+            }
+        }
+        let mut p = [0.0f32; 3];
+        for k in 0..3 {
+            p[k] = finite(
+                path,
+                &rec,
+                field::<f64>(path, &rec, pos_cols[k], pos_names[k])?,
+                pos_names[k],
+            )?;
+        }
+        let mut q = [0.0f32; 4];
+        for k in 0..4 {
+            q[k] = finite(
+                path,
+                &rec,
+                field::<f64>(path, &rec, quat_cols[k], quat_names[k])?,
+                quat_names[k],
+            )?;
+        }
+        let rotation = crate::rotation::quat_from_xyzw(q).ok_or_else(|| {
+            Error::data(
+                path,
+                Location::Line(line),
+                ErrorKind::NotFinite,
+                format!("quaternion {q:?} has (near) zero norm"),
+            )
+        })?;
+        traj.timestamps_us.push(t);
+        traj.T_world_device
+            .push(Iso3::new(rotation, Vec3::from_array(p)));
+        traj.quality_score.push(match quality_col {
+            Some(c) => finite(
+                path,
+                &rec,
+                field::<f64>(path, &rec, c, "quality_score")?,
+                "quality_score",
+            )?,
+            None => 1.0,
+        });
+        if let Some(g) = traj.gravity_world.as_mut() {
+            let mut v = [0.0f32; 3];
+            for (k, c) in gravity_cols.iter().enumerate() {
+                let c = c.unwrap_or(0);
+                v[k] = finite(
+                    path,
+                    &rec,
+                    field::<f64>(path, &rec, c, "gravity")?,
+                    "gravity",
+                )?;
+            }
+            g.push(Vec3::from_array(v));
+        }
+    }
+    if traj.is_empty() {
+        return Err(Error::data(
+            path,
+            Location::Whole,
+            ErrorKind::Empty,
+            "the trajectory has a header but no rows",
+        ));
+    }
+    Ok(traj)
+}
+
+/// Reads `semidense_points.csv.gz` / `global_points.csv.gz` (all points, with uncertainties).
+pub fn read_points(path: &Path) -> Result<PointCloud> {
+    let mut rdr = reader(path)?;
+    let headers = rdr.headers().map_err(|e| csv_error(path, e))?.clone();
+    let cols = Columns::new(path, &headers);
+    let names = [
+        "px_world",
+        "py_world",
+        "pz_world",
+        "inv_dist_std",
+        "dist_std",
+    ];
+    let mut idx = [0usize; 5];
+    for (k, n) in names.iter().enumerate() {
+        idx[k] = cols.require(n)?;
+    }
+    let mut pc = PointCloud::default();
+    let mut rec = csv::StringRecord::new();
+    while rdr.read_record(&mut rec).map_err(|e| csv_error(path, e))? {
+        let mut v = [0.0f32; 5];
+        for k in 0..5 {
+            v[k] = finite(
+                path,
+                &rec,
+                field::<f64>(path, &rec, idx[k], names[k])?,
+                names[k],
+            )?;
+        }
+        pc.positions.push(Vec3::new(v[0], v[1], v[2]));
+        pc.inv_dist_std.push(v[3]);
+        pc.dist_std.push(v[4]);
+    }
+    if pc.is_empty() {
+        return Err(Error::data(
+            path,
+            Location::Whole,
+            ErrorKind::Empty,
+            "the point file has a header but no points",
+        ));
+    }
+    Ok(pc)
+}
+
+/// The files of one MPS SLAM output folder.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MpsFiles {
+    pub trajectory: PathBuf,
+    pub points: Option<PathBuf>,
+}
+
+/// Finds the trajectory and points in `dir`, in `dir/slam/` or in `dir/trajectory/`.
+pub fn find_mps_files(dir: &Path) -> Option<MpsFiles> {
+    for sub in [dir.to_path_buf(), dir.join("slam"), dir.join("trajectory")] {
+        let traj = [
+            "closed_loop_trajectory.csv",
+            "closed_loop_trajectory.csv.gz",
+        ]
+        .iter()
+        .map(|n| sub.join(n))
+        .find(|p| p.is_file());
+        if let Some(trajectory) = traj {
+            let points = [
+                "semidense_points.csv.gz",
+                "global_points.csv.gz",
+                "semidense_points.csv",
+                "global_points.csv",
+            ]
+            .iter()
+            .map(|n| sub.join(n))
+            .find(|p| p.is_file());
+            return Some(MpsFiles { trajectory, points });
+        }
+    }
+    None
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::io::Write;
+
+    const HEADER: &str = "graph_uid,tracking_timestamp_us,utc_timestamp_ns,tx_world_device,ty_world_device,tz_world_device,qx_world_device,qy_world_device,qz_world_device,qw_world_device,quality_score\n";
+
+    fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
+        let p = dir.join(name);
+        std::fs::File::create(&p)
+            .unwrap()
+            .write_all(text.as_bytes())
+            .unwrap();
+        p
+    }
+
+    #[test]
+    fn reads_by_column_name_with_extra_columns() {
+        let d = tempfile::tempdir().unwrap();
+        // Columns shuffled, one unknown column.
+        let p = write(d.path(), "t.csv", "qw_world_device,extra,tracking_timestamp_us,tx_world_device,ty_world_device,tz_world_device,qx_world_device,qy_world_device,qz_world_device\n1,9,10,1,2,3,0,0,0\n1,9,20,1,2,4,0,0,0\n");
+        let t = read_trajectory(&p).unwrap();
+        assert_eq!(t.timestamps_us, vec![10, 20]);
+        assert_eq!(t.T_world_device[1].translation, Vec3::new(1.0, 2.0, 4.0));
+        assert_eq!(t.quality_score, vec![1.0, 1.0]);
+    }
+
+    #[test]
+    fn error_classes() {
+        let d = tempfile::tempdir().unwrap();
+        let row = |t: i64, x: &str| format!("g,{t},0,{x},0,0,0,0,0,1,1\n");
+        let cases: Vec<(&str, String, ErrorKind)> = vec![
+            (
+                "missing.csv",
+                "tracking_timestamp_us,tx_world_device\n1,2\n".into(),
+                ErrorKind::Missing,
+            ),
+            (
+                "truncated.csv",
+                format!("{HEADER}{}g,20,0,1", row(10, "0")),
+                ErrorKind::Truncated,
+            ),
+            (
+                "nan.csv",
+                format!("{HEADER}{}{}", row(10, "0"), row(20, "nan")),
+                ErrorKind::NotFinite,
+            ),
+            (
+                "backwards.csv",
+                format!("{HEADER}{}{}", row(20, "0"), row(10, "0")),
+                ErrorKind::NonMonotonic,
+            ),
+            ("empty.csv", HEADER.to_string(), ErrorKind::Empty),
+            (
+                "syntax.csv",
+                format!("{HEADER}{}", row(10, "abc")),
+                ErrorKind::Syntax,
+            ),
+        ];
+        for (name, text, kind) in cases {
+            let p = write(d.path(), name, &text);
+            let e = read_trajectory(&p).unwrap_err();
+            assert_eq!(e.kind(), Some(kind), "{name}: {e}");
+            assert!(e.to_string().contains(name), "{e}");
+        }
+        let e = read_trajectory(&d.path().join("absent.csv")).unwrap_err();
+        assert!(matches!(e, Error::Io { .. }));
+        // Line numbers point at the bad row.
+        let p = write(
+            d.path(),
+            "line.csv",
+            &format!("{HEADER}{}{}{}", row(10, "0"), row(20, "0"), row(30, "inf")),
+        );
+        assert!(read_trajectory(&p)
+            .unwrap_err()
+            .to_string()
+            .contains("line 4"));
+    }
+
+    #[test]
+    fn empty_point_file_and_filter() {
+        let d = tempfile::tempdir().unwrap();
+        let hdr = "uid,graph_uid,px_world,py_world,pz_world,inv_dist_std,dist_std\n";
+        let p = write(d.path(), "semidense_points.csv", hdr);
+        assert_eq!(read_points(&p).unwrap_err().kind(), Some(ErrorKind::Empty));
+        let p = write(
+            d.path(),
+            "p.csv",
+            &format!("{hdr}1,g,1,2,3,0.0005,0.01\n2,g,4,5,6,0.002,0.01\n3,g,7,8,9,0.0005,0.06\n"),
+        );
+        let pc = read_points(&p).unwrap();
+        assert_eq!(pc.len(), 3);
+        assert_eq!(
+            pc.filtered(ConfidenceFilter::default()),
+            vec![Vec3::new(1.0, 2.0, 3.0)]
+        );
+        assert_eq!(pc.filtered(ConfidenceFilter::NONE).len(), 3);
+    }
+}

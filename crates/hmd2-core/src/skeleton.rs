@@ -1,0 +1,354 @@
+//! Skeletons: joint names, parents, rest offsets (metres, in the parent's frame) and the joint
+//! groups the metrics use. Skeleton-generic, because each model is trained on one skeleton.
+//!
+//! Joints are stored parents-first (every parent index is smaller than its child's), which lets
+//! forward kinematics run in one pass.
+
+use glam::{Quat, Vec3};
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, ErrorKind, Result};
+
+/// One joint of a skeleton.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Joint {
+    pub name: String,
+    /// Index of the parent joint, `None` for the root.
+    pub parent: Option<usize>,
+    /// Rest offset from the parent joint, metres, in the parent's frame.
+    pub offset: Vec3,
+}
+
+/// Joint index sets used by the metrics (DESIGN.md §2.7).
+#[derive(Debug, Clone, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct JointGroups {
+    /// The two wrist/hand joints.
+    pub hands: Vec<usize>,
+    /// Joints above the pelvis: spine, neck, head, shoulders, arms, hands.
+    pub upper: Vec<usize>,
+    /// Hips, legs and feet, the root (pelvis and anything above it) excluded.
+    pub lower: Vec<usize>,
+    /// Foot and toe joints (floor penetration, foot sliding).
+    pub feet: Vec<usize>,
+    /// The head joint (the one stitched to the measured head pose).
+    pub head: usize,
+    /// The pelvis: the joint where the spine and the legs branch. Its index and every ancestor
+    /// of it are "the root", excluded from Upper/Lower PE.
+    pub pelvis: usize,
+}
+
+/// A kinematic tree.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Skeleton {
+    pub name: String,
+    pub joints: Vec<Joint>,
+    pub groups: JointGroups,
+    /// `R_joint_head`: the rotation from the head frame (Xsens convention: +X forward, +Y left,
+    /// +Z up) to the head joint's own frame. Identity for the Xsens skeleton; BVH skeletons
+    /// whose head joint frame points along the bone need a non-identity one.
+    /// `R_world_head = G_head.rotation · head_frame`.
+    pub head_frame: Quat,
+}
+
+/// Xsens 23-segment skeleton in Nymeria's order (DESIGN.md §3.3), with default offsets in
+/// metres taken from an average adult MVN calibration (segment frames are +X forward, +Y left,
+/// +Z up in the N-pose, so identity local rotations give the N-pose).
+const XSENS23: [(&str, i32, [f32; 3]); 23] = [
+    ("Pelvis", -1, [0.0, 0.0, 0.0]),
+    ("L5", 0, [0.0, 0.0, 0.1150]),
+    ("L3", 1, [0.0, 0.0, 0.0933]),
+    ("T12", 2, [0.0, 0.0, 0.0842]),
+    ("T8", 3, [0.0, 0.0, 0.0938]),
+    ("Neck", 4, [0.0, 0.0, 0.2393]),
+    ("Head", 5, [0.0, 0.0, 0.0965]),
+    ("R_Shoulder", 4, [0.0, -0.0325, 0.1577]),
+    ("R_UpperArm", 7, [0.0, -0.1488, 0.0]),
+    ("R_Forearm", 8, [0.0, -0.2905, 0.0]),
+    ("R_Hand", 9, [0.0, -0.2354, 0.0]),
+    ("L_Shoulder", 4, [0.0, 0.0325, 0.1577]),
+    ("L_UpperArm", 11, [0.0, 0.1488, 0.0]),
+    ("L_Forearm", 12, [0.0, 0.2905, 0.0]),
+    ("L_Hand", 13, [0.0, 0.2354, 0.0]),
+    ("R_UpperLeg", 0, [0.0, -0.0897, 0.0]),
+    ("R_LowerLeg", 15, [0.0, 0.0, -0.4259]),
+    ("R_Foot", 16, [0.0, 0.0, -0.4252]),
+    ("R_Toe", 17, [0.1530, 0.0, -0.0778]),
+    ("L_UpperLeg", 0, [0.0, 0.0897, 0.0]),
+    ("L_LowerLeg", 19, [0.0, 0.0, -0.4259]),
+    ("L_Foot", 20, [0.0, 0.0, -0.4252]),
+    ("L_Toe", 21, [0.1530, 0.0, -0.0778]),
+];
+
+/// MVNX segment labels in the same order as [`XSENS23`].
+pub const MVNX_SEGMENT_LABELS: [&str; 23] = [
+    "Pelvis",
+    "L5",
+    "L3",
+    "T12",
+    "T8",
+    "Neck",
+    "Head",
+    "RightShoulder",
+    "RightUpperArm",
+    "RightForeArm",
+    "RightHand",
+    "LeftShoulder",
+    "LeftUpperArm",
+    "LeftForeArm",
+    "LeftHand",
+    "RightUpperLeg",
+    "RightLowerLeg",
+    "RightFoot",
+    "RightToe",
+    "LeftUpperLeg",
+    "LeftLowerLeg",
+    "LeftFoot",
+    "LeftToe",
+];
+
+impl Skeleton {
+    /// Builds a skeleton, checking that parents come first and inferring the joint groups
+    /// from names and topology (see [`JointGroups::infer`]).
+    pub fn new(name: impl Into<String>, joints: Vec<Joint>, head_frame: Quat) -> Result<Self> {
+        let name = name.into();
+        validate_topology(&name, &joints)?;
+        let groups = JointGroups::infer(&name, &joints)?;
+        Ok(Self {
+            name,
+            joints,
+            groups,
+            head_frame,
+        })
+    }
+
+    /// The Xsens 23-segment skeleton in Nymeria's order with default bone lengths.
+    pub fn xsens23() -> Self {
+        let joints = XSENS23
+            .iter()
+            .map(|(n, p, o)| Joint {
+                name: (*n).to_string(),
+                parent: usize::try_from(*p).ok(),
+                offset: Vec3::from_array(*o),
+            })
+            .collect();
+        Self::new("xsens23", joints, Quat::IDENTITY).expect("built-in skeleton is valid")
+    }
+
+    pub fn len(&self) -> usize {
+        self.joints.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.joints.is_empty()
+    }
+
+    pub fn index_of(&self, name: &str) -> Option<usize> {
+        self.joints.iter().position(|j| j.name == name)
+    }
+
+    pub fn parents(&self) -> Vec<Option<usize>> {
+        self.joints.iter().map(|j| j.parent).collect()
+    }
+
+    pub fn rest_offsets(&self) -> Vec<Vec3> {
+        self.joints.iter().map(|j| j.offset).collect()
+    }
+
+    pub fn head(&self) -> usize {
+        self.groups.head
+    }
+
+    /// Children of joint `j`.
+    pub fn children(&self, j: usize) -> impl Iterator<Item = usize> + '_ {
+        self.joints
+            .iter()
+            .enumerate()
+            .filter(move |(_, x)| x.parent == Some(j))
+            .map(|(i, _)| i)
+    }
+
+    /// True when `j` is `ancestor` or lies below it.
+    pub fn is_descendant(&self, mut j: usize, ancestor: usize) -> bool {
+        loop {
+            if j == ancestor {
+                return true;
+            }
+            match self.joints[j].parent {
+                Some(p) => j = p,
+                None => return false,
+            }
+        }
+    }
+}
+
+fn validate_topology(name: &str, joints: &[Joint]) -> Result<()> {
+    if joints.is_empty() {
+        return Err(Error::invalid(
+            format!("skeleton {name}"),
+            ErrorKind::Empty,
+            "no joints",
+        ));
+    }
+    for (i, j) in joints.iter().enumerate() {
+        match j.parent {
+            None if i != 0 => {
+                return Err(Error::invalid(
+                    format!("skeleton {name}"),
+                    ErrorKind::Shape,
+                    format!(
+                        "joint {i} `{}` has no parent but is not the first joint",
+                        j.name
+                    ),
+                ))
+            }
+            Some(p) if p >= i => {
+                return Err(Error::invalid(
+                    format!("skeleton {name}"),
+                    ErrorKind::Shape,
+                    format!(
+                        "joint {i} `{}` has parent {p}, which does not come before it",
+                        j.name
+                    ),
+                ))
+            }
+            _ => {}
+        }
+        if !j.offset.is_finite() {
+            return Err(Error::invalid(
+                format!("skeleton {name}"),
+                ErrorKind::NotFinite,
+                format!("joint `{}` has a non-finite offset", j.name),
+            ));
+        }
+    }
+    Ok(())
+}
+
+impl JointGroups {
+    /// Infers the groups of a skeleton:
+    /// - head: the joint named `head` (case-insensitive), else one containing `head`;
+    /// - pelvis: the first joint, going down from the root, with two or more children;
+    /// - upper: descendants of the pelvis's child whose subtree holds the head;
+    /// - lower: the other descendants of the pelvis;
+    /// - hands: names containing `hand` or `wrist` that are not fingers (the highest such joint per
+    ///   side); feet: names containing `foot`, `ankle`, `toe`.
+    pub fn infer(skeleton_name: &str, joints: &[Joint]) -> Result<Self> {
+        let lower_names: Vec<String> = joints.iter().map(|j| j.name.to_ascii_lowercase()).collect();
+        let what = || format!("skeleton {skeleton_name}");
+        let head = lower_names
+            .iter()
+            .position(|n| n == "head")
+            .or_else(|| {
+                lower_names
+                    .iter()
+                    .position(|n| n.contains("head") && !n.contains("end"))
+            })
+            .ok_or_else(|| {
+                Error::invalid(
+                    what(),
+                    ErrorKind::UnknownJoint,
+                    "no joint named like `head`",
+                )
+            })?;
+        let children = |j: usize| {
+            joints
+                .iter()
+                .enumerate()
+                .filter(move |(_, x)| x.parent == Some(j))
+                .map(|(i, _)| i)
+        };
+        let mut pelvis = 0;
+        while children(pelvis).count() == 1 {
+            pelvis = children(pelvis).next().unwrap_or(pelvis);
+        }
+        let is_desc = |mut j: usize, a: usize| loop {
+            if j == a {
+                return true;
+            }
+            match joints[j].parent {
+                Some(p) => j = p,
+                None => return false,
+            }
+        };
+        let spine = children(pelvis).find(|&c| is_desc(head, c));
+        let mut upper = Vec::new();
+        let mut lower = Vec::new();
+        for i in 0..joints.len() {
+            if i == pelvis || !is_desc(i, pelvis) {
+                continue;
+            }
+            match spine {
+                Some(s) if is_desc(i, s) => upper.push(i),
+                _ => lower.push(i),
+            }
+        }
+        let mut hands = Vec::new();
+        for (i, n) in lower_names.iter().enumerate() {
+            let is_hand = (n.contains("hand") || n.contains("wrist"))
+                && !n.contains("finger")
+                && !n.contains("thumb");
+            let parent_is_hand = joints[i].parent.is_some_and(|p| {
+                let pn = &lower_names[p];
+                pn.contains("hand") || pn.contains("wrist")
+            });
+            if is_hand && !parent_is_hand {
+                hands.push(i);
+            }
+        }
+        let feet = lower_names
+            .iter()
+            .enumerate()
+            .filter(|(_, n)| n.contains("foot") || n.contains("ankle") || n.contains("toe"))
+            .map(|(i, _)| i)
+            .collect();
+        Ok(Self {
+            hands,
+            upper,
+            lower,
+            feet,
+            head,
+            pelvis,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn xsens_groups() {
+        let s = Skeleton::xsens23();
+        assert_eq!(s.len(), 23);
+        assert_eq!(s.groups.head, 6);
+        assert_eq!(s.groups.pelvis, 0);
+        assert_eq!(s.groups.hands, vec![10, 14]);
+        assert_eq!(s.groups.feet, vec![17, 18, 21, 22]);
+        assert_eq!(s.groups.upper, (1..=14).collect::<Vec<_>>());
+        assert_eq!(s.groups.lower, (15..=22).collect::<Vec<_>>());
+        assert_eq!(s.index_of("L_Toe"), Some(22));
+    }
+
+    #[test]
+    fn rejects_child_before_parent() {
+        let joints = vec![
+            Joint {
+                name: "root".into(),
+                parent: None,
+                offset: Vec3::ZERO,
+            },
+            Joint {
+                name: "head".into(),
+                parent: Some(2),
+                offset: Vec3::Z,
+            },
+            Joint {
+                name: "neck".into(),
+                parent: Some(0),
+                offset: Vec3::Z,
+            },
+        ];
+        let e = Skeleton::new("bad", joints, Quat::IDENTITY).unwrap_err();
+        assert_eq!(e.kind(), Some(ErrorKind::Shape));
+    }
+}

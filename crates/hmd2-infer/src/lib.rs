@@ -1,0 +1,1 @@
+//! hmd2-infer (not built yet).

@@ -1,0 +1,1 @@
+//! hmd2-viewer (not built yet).

@@ -1,0 +1,1 @@
+//! hmd2-voxel (not built yet).
