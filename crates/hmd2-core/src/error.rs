@@ -77,49 +77,23 @@ pub enum Error {
     },
     /// The file was read but its content is wrong.
     #[error("{path}: {at}: {kind}: {detail}")]
-    Data {
-        path: PathBuf,
-        at: Location,
-        kind: ErrorKind,
-        detail: String,
-    },
+    Data { path: PathBuf, at: Location, kind: ErrorKind, detail: String },
     /// In-memory input handed to a function is inconsistent (wrong lengths, bad skeleton).
     #[error("{what}: {kind}: {detail}")]
-    Invalid {
-        what: String,
-        kind: ErrorKind,
-        detail: String,
-    },
+    Invalid { what: String, kind: ErrorKind, detail: String },
 }
 
 impl Error {
     pub fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
-        Error::Io {
-            path: path.into(),
-            source,
-        }
+        Error::Io { path: path.into(), source }
     }
 
-    pub fn data(
-        path: impl Into<PathBuf>,
-        at: Location,
-        kind: ErrorKind,
-        detail: impl Into<String>,
-    ) -> Self {
-        Error::Data {
-            path: path.into(),
-            at,
-            kind,
-            detail: detail.into(),
-        }
+    pub fn data(path: impl Into<PathBuf>, at: Location, kind: ErrorKind, detail: impl Into<String>) -> Self {
+        Error::Data { path: path.into(), at, kind, detail: detail.into() }
     }
 
     pub fn invalid(what: impl Into<String>, kind: ErrorKind, detail: impl Into<String>) -> Self {
-        Error::Invalid {
-            what: what.into(),
-            kind,
-            detail: detail.into(),
-        }
+        Error::Invalid { what: what.into(), kind, detail: detail.into() }
     }
 
     /// The problem class, `None` for I/O errors.

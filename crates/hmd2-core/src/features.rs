@@ -70,10 +70,7 @@ pub struct CanonicalFrame {
 impl CanonicalFrame {
     /// The canonical frame defined by a window's first head pose.
     pub fn from_first_head(T_world_head0: &Iso3) -> Self {
-        Self {
-            yaw: yaw(T_world_head0.rotation),
-            origin: T_world_head0.translation,
-        }
+        Self { yaw: yaw(T_world_head0.rotation), origin: T_world_head0.translation }
     }
 
     /// `T_canon_world = Rz(−yaw) · T(−origin)`.
@@ -102,11 +99,7 @@ impl CanonicalFrame {
 /// # Panics
 /// Never on data; `out` is resized.
 #[allow(non_snake_case)]
-pub fn head_features_into(
-    T_world_head: &[Iso3],
-    fps: f32,
-    out: &mut Vec<f32>,
-) -> Option<CanonicalFrame> {
+pub fn head_features_into(T_world_head: &[Iso3], fps: f32, out: &mut Vec<f32>) -> Option<CanonicalFrame> {
     out.clear();
     let first = T_world_head.first()?;
     let frame = CanonicalFrame::from_first_head(first);
@@ -131,8 +124,7 @@ pub fn head_features_into(
         } else {
             let v = (canon[b].translation - canon[a].translation) * fps;
             row[9..12].copy_from_slice(&v.to_array());
-            let rel =
-                Mat3::from_quat(canon[a].rotation).transpose() * Mat3::from_quat(canon[b].rotation);
+            let rel = Mat3::from_quat(canon[a].rotation).transpose() * Mat3::from_quat(canon[b].rotation);
             row[12..18].copy_from_slice(&rot6d_from_mat3(rel));
         }
     }
@@ -162,14 +154,8 @@ mod tests {
     fn pitch_and_roll_do_not_change_heading() {
         for pitch in [-1.2f32, -0.5, 0.0, 0.4, 1.3] {
             for roll in [-0.6f32, 0.0, 0.9] {
-                let q = Quat::from_rotation_z(1.0)
-                    * Quat::from_rotation_y(pitch)
-                    * Quat::from_rotation_x(roll);
-                assert!(
-                    (yaw(q) - 1.0).abs() < 1e-4,
-                    "pitch {pitch} roll {roll}: {}",
-                    yaw(q)
-                );
+                let q = Quat::from_rotation_z(1.0) * Quat::from_rotation_y(pitch) * Quat::from_rotation_x(roll);
+                assert!((yaw(q) - 1.0).abs() < 1e-4, "pitch {pitch} roll {roll}: {}", yaw(q));
             }
         }
     }
@@ -196,10 +182,7 @@ mod tests {
         let poses: Vec<Iso3> = (0..3)
             .map(|t| {
                 let t = t as f32;
-                Iso3::new(
-                    Quat::from_rotation_z(FRAC_PI_2),
-                    Vec3::new(5.0, 1.0 + 0.01 * t, 1.7 + 0.005 * t),
-                )
+                Iso3::new(Quat::from_rotation_z(FRAC_PI_2), Vec3::new(5.0, 1.0 + 0.01 * t, 1.7 + 0.005 * t))
             })
             .collect();
         let (f, frame) = head_features(&poses, fps);
@@ -208,22 +191,14 @@ mod tests {
         assert_eq!(f.len(), 3 * HEAD_FEATURE_DIM);
         let row = |t: usize| &f[t * 18..(t + 1) * 18];
         // Canonical: forward is +X, so frame 2 is at (0.02, 0, 0.01).
-        assert!(
-            (row(2)[0] - 0.02).abs() < 1e-5
-                && row(2)[1].abs() < 1e-5
-                && (row(2)[2] - 0.01).abs() < 1e-5
-        );
+        assert!((row(2)[0] - 0.02).abs() < 1e-5 && row(2)[1].abs() < 1e-5 && (row(2)[2] - 0.01).abs() < 1e-5);
         // Rotation is identity in the canonical frame.
         for (a, b) in row(1)[3..9].iter().zip([1.0, 0.0, 0.0, 0.0, 1.0, 0.0]) {
             assert!((a - b).abs() < 1e-5);
         }
         // Velocity 0.6 m/s forward, 0.3 m/s up; frame 0 copies frame 1.
         for t in 0..3 {
-            assert!(
-                (row(t)[9] - 0.6).abs() < 1e-3 && (row(t)[11] - 0.3).abs() < 1e-3,
-                "{:?}",
-                row(t)
-            );
+            assert!((row(t)[9] - 0.6).abs() < 1e-3 && (row(t)[11] - 0.3).abs() < 1e-3, "{:?}", row(t));
         }
         // No rotation between frames.
         for (a, b) in row(2)[12..18].iter().zip([1.0, 0.0, 0.0, 0.0, 1.0, 0.0]) {
@@ -233,10 +208,7 @@ mod tests {
 
     #[test]
     fn canonical_frame_round_trip() {
-        let h0 = Iso3::new(
-            Quat::from_rotation_z(-2.0) * Quat::from_rotation_x(0.3),
-            Vec3::new(1.0, -4.0, 1.6),
-        );
+        let h0 = Iso3::new(Quat::from_rotation_z(-2.0) * Quat::from_rotation_x(0.3), Vec3::new(1.0, -4.0, 1.6));
         let cf = CanonicalFrame::from_first_head(&h0);
         let c = cf.to_canonical(&h0);
         assert!(c.translation.length() < 1e-5);

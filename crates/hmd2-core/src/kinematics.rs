@@ -61,13 +61,7 @@ pub fn forward_kinematics(
     root_translation: Vec3,
 ) -> Result<Vec<Iso3>> {
     let mut out = vec![Iso3::IDENTITY; skeleton.len()];
-    forward_kinematics_into(
-        skeleton,
-        offsets,
-        local_rotations,
-        root_translation,
-        &mut out,
-    )?;
+    forward_kinematics_into(skeleton, offsets, local_rotations, root_translation, &mut out)?;
     Ok(out)
 }
 
@@ -84,22 +78,15 @@ pub fn stitch_to_head(
 ) -> Result<()> {
     let n = skeleton.len();
     if local_rotations.len() != n || globals.len() != n || offsets.len() != n {
-        return Err(Error::invalid(
-            "stitching",
-            ErrorKind::Shape,
-            "lengths differ from the skeleton",
-        ));
+        return Err(Error::invalid("stitching", ErrorKind::Shape, "lengths differ from the skeleton"));
     }
     let h = skeleton.head();
     let delta = T_world_head.translation - globals[h].translation;
     for g in globals.iter_mut() {
         g.translation += delta;
     }
-    let measured_joint_rotation =
-        (T_world_head.rotation * skeleton.head_frame.inverse()).normalize();
-    let parent_rotation = skeleton.joints[h]
-        .parent
-        .map_or(Quat::IDENTITY, |p| globals[p].rotation);
+    let measured_joint_rotation = (T_world_head.rotation * skeleton.head_frame.inverse()).normalize();
+    let parent_rotation = skeleton.joints[h].parent.map_or(Quat::IDENTITY, |p| globals[p].rotation);
     local_rotations[h] = (parent_rotation.inverse() * measured_joint_rotation).normalize();
     globals[h].rotation = measured_joint_rotation;
     // Joints below the head (e.g. an end site or a face joint) follow the new head rotation.
@@ -167,10 +154,7 @@ mod tests {
         let mut r = vec![Quat::IDENTITY; 6];
         let mut g = forward_kinematics(&s, &offsets, &r, Vec3::ZERO).unwrap();
         // FK head at (0,0,1.5). Measured: at (2,3,1.4), turned 90° left (yaw).
-        let measured = Iso3::new(
-            Quat::from_rotation_z(std::f32::consts::FRAC_PI_2),
-            Vec3::new(2.0, 3.0, 1.4),
-        );
+        let measured = Iso3::new(Quat::from_rotation_z(std::f32::consts::FRAC_PI_2), Vec3::new(2.0, 3.0, 1.4));
         stitch_to_head(&s, &offsets, &mut r, &mut g, &measured).unwrap();
         // Whole body shifted by (2, 3, -0.1).
         assert!((g[0].translation - Vec3::new(2.0, 3.0, -0.1)).length() < 1e-6);
@@ -189,8 +173,7 @@ mod tests {
     #[test]
     fn shape_errors() {
         let s = chain();
-        let e = forward_kinematics(&s, &s.rest_offsets(), &[Quat::IDENTITY; 3], Vec3::ZERO)
-            .unwrap_err();
+        let e = forward_kinematics(&s, &s.rest_offsets(), &[Quat::IDENTITY; 3], Vec3::ZERO).unwrap_err();
         assert_eq!(e.kind(), Some(ErrorKind::Shape));
     }
 }

@@ -19,23 +19,14 @@ fn check(pred: &[Vec3], gt: &[Vec3], joints: usize) -> Result<usize> {
         return Err(Error::invalid(
             "metrics",
             ErrorKind::Shape,
-            format!(
-                "prediction has {} positions, ground truth {}, joints {joints}",
-                pred.len(),
-                gt.len()
-            ),
+            format!("prediction has {} positions, ground truth {}, joints {joints}", pred.len(), gt.len()),
         ));
     }
     Ok(pred.len() / joints)
 }
 
 /// Per-frame mean error (cm) over `subset` (all joints when `None`).
-pub fn per_frame_error_cm(
-    pred: &[Vec3],
-    gt: &[Vec3],
-    joints: usize,
-    subset: Option<&[usize]>,
-) -> Result<Vec<f32>> {
+pub fn per_frame_error_cm(pred: &[Vec3], gt: &[Vec3], joints: usize, subset: Option<&[usize]>) -> Result<Vec<f32>> {
     let frames = check(pred, gt, joints)?;
     let all: Vec<usize> = (0..joints).collect();
     let subset = subset.unwrap_or(&all);
@@ -48,10 +39,7 @@ pub fn per_frame_error_cm(
     }
     Ok((0..frames)
         .map(|f| {
-            let s: f32 = subset
-                .iter()
-                .map(|&j| (pred[f * joints + j] - gt[f * joints + j]).length())
-                .sum();
+            let s: f32 = subset.iter().map(|&j| (pred[f * joints + j] - gt[f * joints + j]).length()).sum();
             100.0 * s / subset.len() as f32
         })
         .collect())
@@ -59,12 +47,7 @@ pub fn per_frame_error_cm(
 
 /// Mean per-joint position error (cm) over `subset` (MPJPE with `None`; Hand/Upper/Lower PE with
 /// the skeleton's groups).
-pub fn mpjpe_cm(
-    pred: &[Vec3],
-    gt: &[Vec3],
-    joints: usize,
-    subset: Option<&[usize]>,
-) -> Result<f32> {
+pub fn mpjpe_cm(pred: &[Vec3], gt: &[Vec3], joints: usize, subset: Option<&[usize]>) -> Result<f32> {
     let e = per_frame_error_cm(pred, gt, joints, subset)?;
     Ok(mean(&e))
 }
@@ -93,35 +76,20 @@ pub fn percentile(values: &[f32], q: f32) -> f32 {
 
 /// Top-5 % error: the mean over sequences of each sequence's 95th-percentile per-frame error.
 pub fn top5_cm(per_sequence_frame_errors: &[Vec<f32>]) -> f32 {
-    let p: Vec<f32> = per_sequence_frame_errors
-        .iter()
-        .map(|e| percentile(e, 95.0))
-        .collect();
+    let p: Vec<f32> = per_sequence_frame_errors.iter().map(|e| percentile(e, 95.0)).collect();
     mean(&p)
 }
 
 /// Mean over frames of `max(0, floor_z − min_feet z)`, cm.
-pub fn floor_penetration_cm(
-    pred: &[Vec3],
-    joints: usize,
-    feet: &[usize],
-    floor_z: f32,
-) -> Result<f32> {
+pub fn floor_penetration_cm(pred: &[Vec3], joints: usize, feet: &[usize], floor_z: f32) -> Result<f32> {
     check(pred, pred, joints)?;
     if feet.is_empty() || feet.iter().any(|&j| j >= joints) {
-        return Err(Error::invalid(
-            "metrics",
-            ErrorKind::Shape,
-            format!("foot joints {feet:?} for {joints} joints"),
-        ));
+        return Err(Error::invalid("metrics", ErrorKind::Shape, format!("foot joints {feet:?} for {joints} joints")));
     }
     let frames = pred.len() / joints;
     let pen: Vec<f32> = (0..frames)
         .map(|f| {
-            let low = feet
-                .iter()
-                .map(|&j| pred[f * joints + j].z)
-                .fold(f32::INFINITY, f32::min);
+            let low = feet.iter().map(|&j| pred[f * joints + j].z).fold(f32::INFINITY, f32::min);
             100.0 * (floor_z - low).max(0.0)
         })
         .collect();
@@ -140,10 +108,7 @@ pub struct FootContact {
 impl Default for FootContact {
     /// 5 cm and 0.2 m/s: a planted foot in 60 Hz mocap stays well inside both.
     fn default() -> Self {
-        Self {
-            height_m: 0.05,
-            speed_m_s: 0.2,
-        }
+        Self { height_m: 0.05, speed_m_s: 0.2 }
     }
 }
 
@@ -163,8 +128,7 @@ pub fn foot_sliding_cm_s(
     for f in 1..frames {
         for &j in feet {
             let (g0, g1) = (gt[(f - 1) * joints + j], gt[f * joints + j]);
-            let in_contact =
-                g1.z - floor_z < contact.height_m && (g1 - g0).length() * fps < contact.speed_m_s;
+            let in_contact = g1.z - floor_z < contact.height_m && (g1 - g0).length() * fps < contact.speed_m_s;
             if in_contact {
                 let d = pred[f * joints + j] - pred[(f - 1) * joints + j];
                 speeds.push(100.0 * d.truncate().length() * fps);
@@ -210,14 +174,9 @@ mod tests {
     #[test]
     fn still_foot_has_zero_sliding_moving_foot_has_its_speed() {
         let gt = vec![Vec3::new(0.0, 0.0, 0.01); 10];
-        assert_eq!(
-            foot_sliding_cm_s(&gt, &gt, 1, &[0], 0.0, 60.0, FootContact::default()).unwrap(),
-            0.0
-        );
+        assert_eq!(foot_sliding_cm_s(&gt, &gt, 1, &[0], 0.0, 60.0, FootContact::default()).unwrap(), 0.0);
         // Prediction moves 1 mm per frame horizontally at 60 Hz → 6 cm/s.
-        let pred: Vec<Vec3> = (0..10)
-            .map(|i| Vec3::new(0.001 * i as f32, 0.0, 0.01))
-            .collect();
+        let pred: Vec<Vec3> = (0..10).map(|i| Vec3::new(0.001 * i as f32, 0.0, 0.01)).collect();
         let s = foot_sliding_cm_s(&pred, &gt, 1, &[0], 0.0, 60.0, FootContact::default()).unwrap();
         assert!((s - 6.0).abs() < 1e-3, "{s}");
     }

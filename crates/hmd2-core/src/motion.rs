@@ -46,33 +46,15 @@ impl Motion {
             ));
         }
         if !(fps.is_finite() && fps > 0.0) {
-            return Err(Error::invalid(
-                "motion",
-                ErrorKind::NotFinite,
-                format!("frame rate {fps}"),
-            ));
+            return Err(Error::invalid("motion", ErrorKind::NotFinite, format!("frame rate {fps}")));
         }
         if let Some(f) = local_rotations.iter().position(|q| !q.is_finite()) {
-            return Err(Error::invalid(
-                "motion",
-                ErrorKind::NotFinite,
-                format!("rotation at frame {}", f / j),
-            ));
+            return Err(Error::invalid("motion", ErrorKind::NotFinite, format!("rotation at frame {}", f / j)));
         }
         if let Some(f) = root_translations.iter().position(|t| !t.is_finite()) {
-            return Err(Error::invalid(
-                "motion",
-                ErrorKind::NotFinite,
-                format!("root translation at frame {f}"),
-            ));
+            return Err(Error::invalid("motion", ErrorKind::NotFinite, format!("root translation at frame {f}")));
         }
-        Ok(Self {
-            skeleton,
-            offsets,
-            fps,
-            local_rotations,
-            root_translations,
-        })
+        Ok(Self { skeleton, offsets, fps, local_rotations, root_translations })
     }
 
     pub fn frames(&self) -> usize {
@@ -112,10 +94,7 @@ impl Motion {
 
     /// Global joint positions, frame-major.
     pub fn global_positions(&self) -> Vec<Vec3> {
-        self.global_transforms()
-            .iter()
-            .map(|t| t.translation)
-            .collect()
+        self.global_transforms().iter().map(|t| t.translation).collect()
     }
 
     /// The head pose per frame in the head-frame convention: `G_head · head_frame`.
@@ -124,9 +103,6 @@ impl Motion {
         let j = self.joints();
         let h = self.skeleton.head();
         let hf = Iso3::from_rotation(self.skeleton.head_frame);
-        self.global_transforms()
-            .chunks(j)
-            .map(|g| g[h] * hf)
-            .collect()
+        self.global_transforms().chunks(j).map(|g| g[h] * hf).collect()
     }
 }

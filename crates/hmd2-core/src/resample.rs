@@ -19,31 +19,17 @@ pub struct SamplePoint {
 /// Sample points at `fps` over `times_s` (strictly increasing, seconds).
 pub fn sample_points(times_s: &[f64], fps: f64) -> Result<Vec<SamplePoint>> {
     if times_s.is_empty() {
-        return Err(Error::invalid(
-            "resampling",
-            ErrorKind::Empty,
-            "no input samples",
-        ));
+        return Err(Error::invalid("resampling", ErrorKind::Empty, "no input samples"));
     }
     if !(fps.is_finite() && fps > 0.0) {
-        return Err(Error::invalid(
-            "resampling",
-            ErrorKind::NotFinite,
-            format!("fps {fps} is not positive"),
-        ));
+        return Err(Error::invalid("resampling", ErrorKind::NotFinite, format!("fps {fps} is not positive")));
     }
     for (i, w) in times_s.windows(2).enumerate() {
         if !(w[1] > w[0]) {
             return Err(Error::invalid(
                 "resampling",
                 ErrorKind::NonMonotonic,
-                format!(
-                    "timestamp {} ({} s) is not after {} ({} s)",
-                    i + 1,
-                    w[1],
-                    i,
-                    w[0]
-                ),
+                format!("timestamp {} ({} s) is not after {} ({} s)", i + 1, w[1], i, w[0]),
             ));
         }
     }
@@ -63,11 +49,7 @@ pub fn sample_points(times_s: &[f64], fps: f64) -> Result<Vec<SamplePoint>> {
         } else {
             (i.saturating_sub(1).min(i), if i == 0 { 0.0 } else { 1.0 })
         };
-        out.push(SamplePoint {
-            time_s: t,
-            index,
-            alpha: alpha.clamp(0.0, 1.0),
-        });
+        out.push(SamplePoint { time_s: t, index, alpha: alpha.clamp(0.0, 1.0) });
     }
     Ok(out)
 }
@@ -120,10 +102,7 @@ pub fn resample_poses(times_s: &[f64], poses: &[Iso3], fps: f64) -> Result<(Vec<
         .iter()
         .map(|p| {
             let (a, b) = at(poses, p);
-            Iso3::new(
-                slerp_shortest(a.rotation, b.rotation, p.alpha),
-                a.translation.lerp(b.translation, p.alpha),
-            )
+            Iso3::new(slerp_shortest(a.rotation, b.rotation, p.alpha), a.translation.lerp(b.translation, p.alpha))
         })
         .collect();
     Ok((sp.iter().map(|p| p.time_s).collect(), out))
@@ -143,10 +122,7 @@ pub fn resample_motion(
         return Err(Error::invalid(
             "motion resampling",
             ErrorKind::Shape,
-            format!(
-                "{} rotations for {frames} frames × {joints} joints",
-                local_rotations.len()
-            ),
+            format!("{} rotations for {frames} frames × {joints} joints", local_rotations.len()),
         ));
     }
     let times: Vec<f64> = (0..frames).map(|i| i as f64 / fps_in).collect();
@@ -155,11 +131,7 @@ pub fn resample_motion(
     for p in &sp {
         let b = (p.index + 1).min(frames - 1);
         for j in 0..joints {
-            rots.push(slerp_shortest(
-                local_rotations[p.index * joints + j],
-                local_rotations[b * joints + j],
-                p.alpha,
-            ));
+            rots.push(slerp_shortest(local_rotations[p.index * joints + j], local_rotations[b * joints + j], p.alpha));
         }
     }
     Ok((rots, lerp_positions(root_translations, &sp)))
@@ -195,21 +167,13 @@ mod tests {
         let times: Vec<f64> = (0..=1000).map(|i| i as f64 / 1000.0).collect();
         let poses: Vec<Iso3> = times
             .iter()
-            .map(|&t| {
-                Iso3::new(
-                    Quat::from_rotation_z(t as f32),
-                    Vec3::new(t as f32, 2.0 * t as f32, 0.0),
-                )
-            })
+            .map(|&t| Iso3::new(Quat::from_rotation_z(t as f32), Vec3::new(t as f32, 2.0 * t as f32, 0.0)))
             .collect();
         let (t, p) = resample_poses(&times, &poses, 60.0).unwrap();
         assert_eq!(t.len(), 61);
         for (ti, pi) in t.iter().zip(&p) {
             assert!((pi.translation.x - *ti as f32).abs() < 1e-5);
-            assert!(
-                crate::rotation::angle_between_rad(pi.rotation, Quat::from_rotation_z(*ti as f32))
-                    < 1e-3
-            );
+            assert!(crate::rotation::angle_between_rad(pi.rotation, Quat::from_rotation_z(*ti as f32)) < 1e-3);
         }
     }
 

@@ -19,9 +19,7 @@ pub type Rot6d = [f32; 6];
 
 /// 6D of a rotation matrix (its first two columns).
 pub fn rot6d_from_mat3(m: Mat3) -> Rot6d {
-    [
-        m.x_axis.x, m.x_axis.y, m.x_axis.z, m.y_axis.x, m.y_axis.y, m.y_axis.z,
-    ]
+    [m.x_axis.x, m.x_axis.y, m.x_axis.z, m.y_axis.x, m.y_axis.y, m.y_axis.z]
 }
 
 /// 6D of a unit quaternion.
@@ -159,9 +157,7 @@ mod tests {
 
     fn any_quat() -> impl Strategy<Value = Quat> {
         (-1.0f32..1.0, -1.0f32..1.0, -1.0f32..1.0, -1.0f32..1.0)
-            .prop_filter("non-zero", |(x, y, z, w)| {
-                x * x + y * y + z * z + w * w > 0.01
-            })
+            .prop_filter("non-zero", |(x, y, z, w)| x * x + y * y + z * z + w * w > 0.01)
             .prop_map(|(x, y, z, w)| Quat::from_xyzw(x, y, z, w).normalize())
     }
 
@@ -189,12 +185,7 @@ mod tests {
 
     #[test]
     fn degenerate_6d_is_deterministic_rotation() {
-        for r in [
-            [0.0; 6],
-            [1.0, 0.0, 0.0, 2.0, 0.0, 0.0],
-            [f32::NAN; 6],
-            [0.0, 0.0, 1.0, 0.0, 0.0, -1e-12],
-        ] {
+        for r in [[0.0; 6], [1.0, 0.0, 0.0, 2.0, 0.0, 0.0], [f32::NAN; 6], [0.0, 0.0, 1.0, 0.0, 0.0, -1e-12]] {
             let m = mat3_from_rot6d(&r);
             assert!((m.determinant() - 1.0).abs() < 1e-5, "{r:?} -> {m:?}");
             assert!(mat_close(m.transpose() * m, Mat3::IDENTITY, 1e-5));
@@ -210,10 +201,7 @@ mod tests {
         assert_eq!(q, Quat::IDENTITY);
         let q = quat_from_xyzw([0.0, 0.0, 0.0, 2.0]).unwrap();
         assert_eq!(q, Quat::IDENTITY);
-        assert_eq!(
-            quat_to_wxyz(Quat::from_xyzw(0.1, 0.2, 0.3, 0.4)),
-            [0.4, 0.1, 0.2, 0.3]
-        );
+        assert_eq!(quat_to_wxyz(Quat::from_xyzw(0.1, 0.2, 0.3, 0.4)), [0.4, 0.1, 0.2, 0.3]);
         assert!(quat_from_wxyz([0.0, 0.0, 0.05, 0.0]).is_none());
         assert!(quat_from_xyzw([f32::NAN, 0.0, 0.0, 1.0]).is_none());
     }
@@ -221,24 +209,14 @@ mod tests {
     #[test]
     fn euler_matches_explicit_product() {
         use Axis::*;
-        let orders = [
-            [Z, X, Y],
-            [X, Y, Z],
-            [Z, Y, X],
-            [Y, X, Z],
-            [Y, Z, X],
-            [X, Z, Y],
-        ];
+        let orders = [[Z, X, Y], [X, Y, Z], [Z, Y, X], [Y, X, Z], [Y, Z, X], [X, Z, Y]];
         let angles = [0.3f32, -0.7, 1.1];
         for axes in orders {
             let q = EulerOrder(axes).to_quat(angles);
             let explicit = Quat::from_axis_angle(axes[0].unit(), angles[0])
                 * Quat::from_axis_angle(axes[1].unit(), angles[1])
                 * Quat::from_axis_angle(axes[2].unit(), angles[2]);
-            assert!(
-                crate::rotation::angle_between_rad(q, explicit) < 1e-5,
-                "{axes:?}"
-            );
+            assert!(crate::rotation::angle_between_rad(q, explicit) < 1e-5, "{axes:?}");
         }
         // Repeated axes compose explicitly.
         let q = EulerOrder([Z, X, Z]).to_quat([0.5, 0.0, 0.25]);

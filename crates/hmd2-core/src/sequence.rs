@@ -42,26 +42,16 @@ impl Sequence {
     /// Finds the parts of a sequence folder without reading them.
     pub fn locate(root: &Path) -> Result<SequencePaths> {
         let nymeria_mps = root.join("recording_head").join("mps");
-        let mps = aria::find_mps_files(&nymeria_mps)
-            .or_else(|| aria::find_mps_files(root))
-            .ok_or_else(|| {
-                Error::data(
-                    root,
-                    Location::Whole,
-                    ErrorKind::Missing,
-                    "no closed_loop_trajectory.csv in the folder, slam/, trajectory/ or recording_head/mps/slam/",
-                )
-            })?;
-        let body = ["body/xdata.npz", "body/body.bvh"]
-            .iter()
-            .map(|p| root.join(p))
-            .find(|p| p.is_file());
-        Ok(SequencePaths {
-            root: root.to_path_buf(),
-            trajectory: mps.trajectory,
-            points: mps.points,
-            body,
-        })
+        let mps = aria::find_mps_files(&nymeria_mps).or_else(|| aria::find_mps_files(root)).ok_or_else(|| {
+            Error::data(
+                root,
+                Location::Whole,
+                ErrorKind::Missing,
+                "no closed_loop_trajectory.csv in the folder, slam/, trajectory/ or recording_head/mps/slam/",
+            )
+        })?;
+        let body = ["body/xdata.npz", "body/body.bvh"].iter().map(|p| root.join(p)).find(|p| p.is_file());
+        Ok(SequencePaths { root: root.to_path_buf(), trajectory: mps.trajectory, points: mps.points, body })
     }
 
     /// Loads a sequence with the default calibration ([`crate::calibration::default_T_device_head`]).
@@ -73,28 +63,14 @@ impl Sequence {
             Some(p) => Some(crate::io::read_body(p)?),
             None => None,
         };
-        let name = root.file_name().map_or_else(
-            || root.display().to_string(),
-            |n| n.to_string_lossy().into_owned(),
-        );
-        Ok(Self {
-            name,
-            paths,
-            trajectory,
-            points,
-            body,
-            T_device_head: crate::calibration::default_T_device_head(),
-        })
+        let name = root.file_name().map_or_else(|| root.display().to_string(), |n| n.to_string_lossy().into_owned());
+        Ok(Self { name, paths, trajectory, points, body, T_device_head: crate::calibration::default_T_device_head() })
     }
 
     /// `T_world_head` per trajectory sample.
     #[allow(non_snake_case)]
     pub fn T_world_head(&self) -> Vec<Iso3> {
-        self.trajectory
-            .T_world_device
-            .iter()
-            .map(|t| *t * self.T_device_head)
-            .collect()
+        self.trajectory.T_world_device.iter().map(|t| *t * self.T_device_head).collect()
     }
 
     /// `T_world_head` resampled to `fps`: (times in s from the first sample, poses).

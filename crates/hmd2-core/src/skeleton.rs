@@ -113,12 +113,7 @@ impl Skeleton {
         let name = name.into();
         validate_topology(&name, &joints)?;
         let groups = JointGroups::infer(&name, &joints)?;
-        Ok(Self {
-            name,
-            joints,
-            groups,
-            head_frame,
-        })
+        Ok(Self { name, joints, groups, head_frame })
     }
 
     /// The Xsens 23-segment skeleton in Nymeria's order with default bone lengths.
@@ -160,11 +155,7 @@ impl Skeleton {
 
     /// Children of joint `j`.
     pub fn children(&self, j: usize) -> impl Iterator<Item = usize> + '_ {
-        self.joints
-            .iter()
-            .enumerate()
-            .filter(move |(_, x)| x.parent == Some(j))
-            .map(|(i, _)| i)
+        self.joints.iter().enumerate().filter(move |(_, x)| x.parent == Some(j)).map(|(i, _)| i)
     }
 
     /// True when `j` is `ancestor` or lies below it.
@@ -183,11 +174,7 @@ impl Skeleton {
 
 fn validate_topology(name: &str, joints: &[Joint]) -> Result<()> {
     if joints.is_empty() {
-        return Err(Error::invalid(
-            format!("skeleton {name}"),
-            ErrorKind::Empty,
-            "no joints",
-        ));
+        return Err(Error::invalid(format!("skeleton {name}"), ErrorKind::Empty, "no joints"));
     }
     for (i, j) in joints.iter().enumerate() {
         match j.parent {
@@ -195,20 +182,14 @@ fn validate_topology(name: &str, joints: &[Joint]) -> Result<()> {
                 return Err(Error::invalid(
                     format!("skeleton {name}"),
                     ErrorKind::Shape,
-                    format!(
-                        "joint {i} `{}` has no parent but is not the first joint",
-                        j.name
-                    ),
+                    format!("joint {i} `{}` has no parent but is not the first joint", j.name),
                 ))
             }
             Some(p) if p >= i => {
                 return Err(Error::invalid(
                     format!("skeleton {name}"),
                     ErrorKind::Shape,
-                    format!(
-                        "joint {i} `{}` has parent {p}, which does not come before it",
-                        j.name
-                    ),
+                    format!("joint {i} `{}` has parent {p}, which does not come before it", j.name),
                 ))
             }
             _ => {}
@@ -238,25 +219,9 @@ impl JointGroups {
         let head = lower_names
             .iter()
             .position(|n| n == "head")
-            .or_else(|| {
-                lower_names
-                    .iter()
-                    .position(|n| n.contains("head") && !n.contains("end"))
-            })
-            .ok_or_else(|| {
-                Error::invalid(
-                    what(),
-                    ErrorKind::UnknownJoint,
-                    "no joint named like `head`",
-                )
-            })?;
-        let children = |j: usize| {
-            joints
-                .iter()
-                .enumerate()
-                .filter(move |(_, x)| x.parent == Some(j))
-                .map(|(i, _)| i)
-        };
+            .or_else(|| lower_names.iter().position(|n| n.contains("head") && !n.contains("end")))
+            .ok_or_else(|| Error::invalid(what(), ErrorKind::UnknownJoint, "no joint named like `head`"))?;
+        let children = |j: usize| joints.iter().enumerate().filter(move |(_, x)| x.parent == Some(j)).map(|(i, _)| i);
         let mut pelvis = 0;
         while children(pelvis).count() == 1 {
             pelvis = children(pelvis).next().unwrap_or(pelvis);
@@ -284,9 +249,7 @@ impl JointGroups {
         }
         let mut hands = Vec::new();
         for (i, n) in lower_names.iter().enumerate() {
-            let is_hand = (n.contains("hand") || n.contains("wrist"))
-                && !n.contains("finger")
-                && !n.contains("thumb");
+            let is_hand = (n.contains("hand") || n.contains("wrist")) && !n.contains("finger") && !n.contains("thumb");
             let parent_is_hand = joints[i].parent.is_some_and(|p| {
                 let pn = &lower_names[p];
                 pn.contains("hand") || pn.contains("wrist")
@@ -301,14 +264,7 @@ impl JointGroups {
             .filter(|(_, n)| n.contains("foot") || n.contains("ankle") || n.contains("toe"))
             .map(|(i, _)| i)
             .collect();
-        Ok(Self {
-            hands,
-            upper,
-            lower,
-            feet,
-            head,
-            pelvis,
-        })
+        Ok(Self { hands, upper, lower, feet, head, pelvis })
     }
 }
 
@@ -332,21 +288,9 @@ mod tests {
     #[test]
     fn rejects_child_before_parent() {
         let joints = vec![
-            Joint {
-                name: "root".into(),
-                parent: None,
-                offset: Vec3::ZERO,
-            },
-            Joint {
-                name: "head".into(),
-                parent: Some(2),
-                offset: Vec3::Z,
-            },
-            Joint {
-                name: "neck".into(),
-                parent: Some(0),
-                offset: Vec3::Z,
-            },
+            Joint { name: "root".into(), parent: None, offset: Vec3::ZERO },
+            Joint { name: "head".into(), parent: Some(2), offset: Vec3::Z },
+            Joint { name: "neck".into(), parent: Some(0), offset: Vec3::Z },
         ];
         let e = Skeleton::new("bad", joints, Quat::IDENTITY).unwrap_err();
         assert_eq!(e.kind(), Some(ErrorKind::Shape));

@@ -19,39 +19,24 @@ impl Default for Iso3 {
 }
 
 impl Iso3 {
-    pub const IDENTITY: Iso3 = Iso3 {
-        rotation: Quat::IDENTITY,
-        translation: Vec3::ZERO,
-    };
+    pub const IDENTITY: Iso3 = Iso3 { rotation: Quat::IDENTITY, translation: Vec3::ZERO };
 
     pub fn new(rotation: Quat, translation: Vec3) -> Self {
-        Self {
-            rotation,
-            translation,
-        }
+        Self { rotation, translation }
     }
 
     pub fn from_rotation(rotation: Quat) -> Self {
-        Self {
-            rotation,
-            translation: Vec3::ZERO,
-        }
+        Self { rotation, translation: Vec3::ZERO }
     }
 
     pub fn from_translation(translation: Vec3) -> Self {
-        Self {
-            rotation: Quat::IDENTITY,
-            translation,
-        }
+        Self { rotation: Quat::IDENTITY, translation }
     }
 
     /// `T_b_a` from `T_a_b`.
     pub fn inverse(&self) -> Self {
         let r = self.rotation.inverse();
-        Self {
-            rotation: r,
-            translation: -(r * self.translation),
-        }
+        Self { rotation: r, translation: -(r * self.translation) }
     }
 
     pub fn transform_point(&self, p: Vec3) -> Vec3 {

@@ -42,10 +42,7 @@ impl Trajectory {
     /// Seconds since the first sample.
     pub fn times_s(&self) -> Vec<f64> {
         let t0 = self.timestamps_us.first().copied().unwrap_or(0);
-        self.timestamps_us
-            .iter()
-            .map(|&t| (t - t0) as f64 * 1e-6)
-            .collect()
+        self.timestamps_us.iter().map(|&t| (t - t0) as f64 * 1e-6).collect()
     }
 
     pub fn duration_s(&self) -> f64 {
@@ -86,19 +83,14 @@ pub struct ConfidenceFilter {
 impl Default for ConfidenceFilter {
     /// projectaria_tools' defaults: `inv_dist_std < 0.001`, `dist_std < 0.05`.
     fn default() -> Self {
-        Self {
-            max_inv_dist_std: 0.001,
-            max_dist_std: 0.05,
-        }
+        Self { max_inv_dist_std: 0.001, max_dist_std: 0.05 }
     }
 }
 
 impl ConfidenceFilter {
     /// Keeps every point.
-    pub const NONE: ConfidenceFilter = ConfidenceFilter {
-        max_inv_dist_std: f32::INFINITY,
-        max_dist_std: f32::INFINITY,
-    };
+    pub const NONE: ConfidenceFilter =
+        ConfidenceFilter { max_inv_dist_std: f32::INFINITY, max_dist_std: f32::INFINITY };
 
     pub fn passes(&self, inv_dist_std: f32, dist_std: f32) -> bool {
         inv_dist_std < self.max_inv_dist_std && dist_std < self.max_dist_std
@@ -133,10 +125,7 @@ struct Columns {
 
 impl Columns {
     fn new(path: &Path, headers: &csv::StringRecord) -> Self {
-        Self {
-            path: path.to_path_buf(),
-            names: headers.iter().map(|s| s.trim().to_string()).collect(),
-        }
+        Self { path: path.to_path_buf(), names: headers.iter().map(|s| s.trim().to_string()).collect() }
     }
 
     fn find(&self, name: &str) -> Option<usize> {
@@ -159,39 +148,19 @@ fn csv_error(path: &Path, e: csv::Error) -> Error {
     let line = e.position().map(|p| p.line());
     let at = line.map_or(Location::Whole, Location::Line);
     match e.kind() {
-        csv::ErrorKind::UnequalLengths {
-            expected_len, len, ..
-        } => Error::data(
-            path,
-            at,
-            ErrorKind::Truncated,
-            format!("row has {len} fields, the header has {expected_len}"),
-        ),
-        csv::ErrorKind::Io(_) => Error::data(
-            path,
-            at,
-            ErrorKind::Truncated,
-            format!("cannot read on: {e}"),
-        ),
+        csv::ErrorKind::UnequalLengths { expected_len, len, .. } => {
+            Error::data(path, at, ErrorKind::Truncated, format!("row has {len} fields, the header has {expected_len}"))
+        }
+        csv::ErrorKind::Io(_) => Error::data(path, at, ErrorKind::Truncated, format!("cannot read on: {e}")),
         _ => Error::data(path, at, ErrorKind::Syntax, e.to_string()),
     }
 }
 
-fn field<T: std::str::FromStr>(
-    path: &Path,
-    rec: &csv::StringRecord,
-    col: usize,
-    name: &str,
-) -> Result<T> {
+fn field<T: std::str::FromStr>(path: &Path, rec: &csv::StringRecord, col: usize, name: &str) -> Result<T> {
     let line = rec.position().map_or(0, |p| p.line());
     let s = rec.get(col).unwrap_or("").trim();
     s.parse::<T>().map_err(|_| {
-        Error::data(
-            path,
-            Location::Line(line),
-            ErrorKind::Syntax,
-            format!("column `{name}`: `{s}` is not a number"),
-        )
+        Error::data(path, Location::Line(line), ErrorKind::Syntax, format!("column `{name}`: `{s}` is not a number"))
     })
 }
 
@@ -200,20 +169,12 @@ fn finite(path: &Path, rec: &csv::StringRecord, v: f64, name: &str) -> Result<f3
         Ok(v as f32)
     } else {
         let line = rec.position().map_or(0, |p| p.line());
-        Err(Error::data(
-            path,
-            Location::Line(line),
-            ErrorKind::NotFinite,
-            format!("column `{name}` is {v}"),
-        ))
+        Err(Error::data(path, Location::Line(line), ErrorKind::NotFinite, format!("column `{name}` is {v}")))
     }
 }
 
 fn reader(path: &Path) -> Result<csv::Reader<Box<dyn Read>>> {
-    Ok(csv::ReaderBuilder::new()
-        .has_headers(true)
-        .flexible(false)
-        .from_reader(open_maybe_gz(path)?))
+    Ok(csv::ReaderBuilder::new().has_headers(true).flexible(false).from_reader(open_maybe_gz(path)?))
 }
 
 /// Reads `closed_loop_trajectory.csv` (or `.csv.gz`).
@@ -223,12 +184,7 @@ pub fn read_trajectory(path: &Path) -> Result<Trajectory> {
     let cols = Columns::new(path, &headers);
     let t_col = cols.require("tracking_timestamp_us")?;
     let pos_names = ["tx_world_device", "ty_world_device", "tz_world_device"];
-    let quat_names = [
-        "qx_world_device",
-        "qy_world_device",
-        "qz_world_device",
-        "qw_world_device",
-    ];
+    let quat_names = ["qx_world_device", "qy_world_device", "qz_world_device", "qw_world_device"];
     let mut pos_cols = [0usize; 3];
     for (c, n) in pos_cols.iter_mut().zip(pos_names) {
         *c = cols.require(n)?;
@@ -238,8 +194,7 @@ pub fn read_trajectory(path: &Path) -> Result<Trajectory> {
         *c = cols.require(n)?;
     }
     let quality_col = cols.find("quality_score");
-    let gravity_cols =
-        ["gravity_x_world", "gravity_y_world", "gravity_z_world"].map(|n| cols.find(n));
+    let gravity_cols = ["gravity_x_world", "gravity_y_world", "gravity_z_world"].map(|n| cols.find(n));
     let has_gravity = gravity_cols.iter().all(Option::is_some);
 
     let mut traj = Trajectory {
@@ -264,21 +219,11 @@ pub fn read_trajectory(path: &Path) -> Result<Trajectory> {
         }
         let mut p = [0.0f32; 3];
         for k in 0..3 {
-            p[k] = finite(
-                path,
-                &rec,
-                field::<f64>(path, &rec, pos_cols[k], pos_names[k])?,
-                pos_names[k],
-            )?;
+            p[k] = finite(path, &rec, field::<f64>(path, &rec, pos_cols[k], pos_names[k])?, pos_names[k])?;
         }
         let mut q = [0.0f32; 4];
         for k in 0..4 {
-            q[k] = finite(
-                path,
-                &rec,
-                field::<f64>(path, &rec, quat_cols[k], quat_names[k])?,
-                quat_names[k],
-            )?;
+            q[k] = finite(path, &rec, field::<f64>(path, &rec, quat_cols[k], quat_names[k])?, quat_names[k])?;
         }
         let rotation = crate::rotation::quat_from_xyzw(q).ok_or_else(|| {
             Error::data(
@@ -289,38 +234,22 @@ pub fn read_trajectory(path: &Path) -> Result<Trajectory> {
             )
         })?;
         traj.timestamps_us.push(t);
-        traj.T_world_device
-            .push(Iso3::new(rotation, Vec3::from_array(p)));
+        traj.T_world_device.push(Iso3::new(rotation, Vec3::from_array(p)));
         traj.quality_score.push(match quality_col {
-            Some(c) => finite(
-                path,
-                &rec,
-                field::<f64>(path, &rec, c, "quality_score")?,
-                "quality_score",
-            )?,
+            Some(c) => finite(path, &rec, field::<f64>(path, &rec, c, "quality_score")?, "quality_score")?,
             None => 1.0,
         });
         if let Some(g) = traj.gravity_world.as_mut() {
             let mut v = [0.0f32; 3];
             for (k, c) in gravity_cols.iter().enumerate() {
                 let c = c.unwrap_or(0);
-                v[k] = finite(
-                    path,
-                    &rec,
-                    field::<f64>(path, &rec, c, "gravity")?,
-                    "gravity",
-                )?;
+                v[k] = finite(path, &rec, field::<f64>(path, &rec, c, "gravity")?, "gravity")?;
             }
             g.push(Vec3::from_array(v));
         }
     }
     if traj.is_empty() {
-        return Err(Error::data(
-            path,
-            Location::Whole,
-            ErrorKind::Empty,
-            "the trajectory has a header but no rows",
-        ));
+        return Err(Error::data(path, Location::Whole, ErrorKind::Empty, "the trajectory has a header but no rows"));
     }
     Ok(traj)
 }
@@ -330,13 +259,7 @@ pub fn read_points(path: &Path) -> Result<PointCloud> {
     let mut rdr = reader(path)?;
     let headers = rdr.headers().map_err(|e| csv_error(path, e))?.clone();
     let cols = Columns::new(path, &headers);
-    let names = [
-        "px_world",
-        "py_world",
-        "pz_world",
-        "inv_dist_std",
-        "dist_std",
-    ];
+    let names = ["px_world", "py_world", "pz_world", "inv_dist_std", "dist_std"];
     let mut idx = [0usize; 5];
     for (k, n) in names.iter().enumerate() {
         idx[k] = cols.require(n)?;
@@ -346,24 +269,14 @@ pub fn read_points(path: &Path) -> Result<PointCloud> {
     while rdr.read_record(&mut rec).map_err(|e| csv_error(path, e))? {
         let mut v = [0.0f32; 5];
         for k in 0..5 {
-            v[k] = finite(
-                path,
-                &rec,
-                field::<f64>(path, &rec, idx[k], names[k])?,
-                names[k],
-            )?;
+            v[k] = finite(path, &rec, field::<f64>(path, &rec, idx[k], names[k])?, names[k])?;
         }
         pc.positions.push(Vec3::new(v[0], v[1], v[2]));
         pc.inv_dist_std.push(v[3]);
         pc.dist_std.push(v[4]);
     }
     if pc.is_empty() {
-        return Err(Error::data(
-            path,
-            Location::Whole,
-            ErrorKind::Empty,
-            "the point file has a header but no points",
-        ));
+        return Err(Error::data(path, Location::Whole, ErrorKind::Empty, "the point file has a header but no points"));
     }
     Ok(pc)
 }
@@ -378,23 +291,16 @@ pub struct MpsFiles {
 /// Finds the trajectory and points in `dir`, in `dir/slam/` or in `dir/trajectory/`.
 pub fn find_mps_files(dir: &Path) -> Option<MpsFiles> {
     for sub in [dir.to_path_buf(), dir.join("slam"), dir.join("trajectory")] {
-        let traj = [
-            "closed_loop_trajectory.csv",
-            "closed_loop_trajectory.csv.gz",
-        ]
-        .iter()
-        .map(|n| sub.join(n))
-        .find(|p| p.is_file());
-        if let Some(trajectory) = traj {
-            let points = [
-                "semidense_points.csv.gz",
-                "global_points.csv.gz",
-                "semidense_points.csv",
-                "global_points.csv",
-            ]
+        let traj = ["closed_loop_trajectory.csv", "closed_loop_trajectory.csv.gz"]
             .iter()
             .map(|n| sub.join(n))
             .find(|p| p.is_file());
+        if let Some(trajectory) = traj {
+            let points =
+                ["semidense_points.csv.gz", "global_points.csv.gz", "semidense_points.csv", "global_points.csv"]
+                    .iter()
+                    .map(|n| sub.join(n))
+                    .find(|p| p.is_file());
             return Some(MpsFiles { trajectory, points });
         }
     }
@@ -410,10 +316,7 @@ mod tests {
 
     fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
         let p = dir.join(name);
-        std::fs::File::create(&p)
-            .unwrap()
-            .write_all(text.as_bytes())
-            .unwrap();
+        std::fs::File::create(&p).unwrap().write_all(text.as_bytes()).unwrap();
         p
     }
 
@@ -433,32 +336,12 @@ mod tests {
         let d = tempfile::tempdir().unwrap();
         let row = |t: i64, x: &str| format!("g,{t},0,{x},0,0,0,0,0,1,1\n");
         let cases: Vec<(&str, String, ErrorKind)> = vec![
-            (
-                "missing.csv",
-                "tracking_timestamp_us,tx_world_device\n1,2\n".into(),
-                ErrorKind::Missing,
-            ),
-            (
-                "truncated.csv",
-                format!("{HEADER}{}g,20,0,1", row(10, "0")),
-                ErrorKind::Truncated,
-            ),
-            (
-                "nan.csv",
-                format!("{HEADER}{}{}", row(10, "0"), row(20, "nan")),
-                ErrorKind::NotFinite,
-            ),
-            (
-                "backwards.csv",
-                format!("{HEADER}{}{}", row(20, "0"), row(10, "0")),
-                ErrorKind::NonMonotonic,
-            ),
+            ("missing.csv", "tracking_timestamp_us,tx_world_device\n1,2\n".into(), ErrorKind::Missing),
+            ("truncated.csv", format!("{HEADER}{}g,20,0,1", row(10, "0")), ErrorKind::Truncated),
+            ("nan.csv", format!("{HEADER}{}{}", row(10, "0"), row(20, "nan")), ErrorKind::NotFinite),
+            ("backwards.csv", format!("{HEADER}{}{}", row(20, "0"), row(10, "0")), ErrorKind::NonMonotonic),
             ("empty.csv", HEADER.to_string(), ErrorKind::Empty),
-            (
-                "syntax.csv",
-                format!("{HEADER}{}", row(10, "abc")),
-                ErrorKind::Syntax,
-            ),
+            ("syntax.csv", format!("{HEADER}{}", row(10, "abc")), ErrorKind::Syntax),
         ];
         for (name, text, kind) in cases {
             let p = write(d.path(), name, &text);
@@ -469,15 +352,8 @@ mod tests {
         let e = read_trajectory(&d.path().join("absent.csv")).unwrap_err();
         assert!(matches!(e, Error::Io { .. }));
         // Line numbers point at the bad row.
-        let p = write(
-            d.path(),
-            "line.csv",
-            &format!("{HEADER}{}{}{}", row(10, "0"), row(20, "0"), row(30, "inf")),
-        );
-        assert!(read_trajectory(&p)
-            .unwrap_err()
-            .to_string()
-            .contains("line 4"));
+        let p = write(d.path(), "line.csv", &format!("{HEADER}{}{}{}", row(10, "0"), row(20, "0"), row(30, "inf")));
+        assert!(read_trajectory(&p).unwrap_err().to_string().contains("line 4"));
     }
 
     #[test]
@@ -493,10 +369,7 @@ mod tests {
         );
         let pc = read_points(&p).unwrap();
         assert_eq!(pc.len(), 3);
-        assert_eq!(
-            pc.filtered(ConfidenceFilter::default()),
-            vec![Vec3::new(1.0, 2.0, 3.0)]
-        );
+        assert_eq!(pc.filtered(ConfidenceFilter::default()), vec![Vec3::new(1.0, 2.0, 3.0)]);
         assert_eq!(pc.filtered(ConfidenceFilter::NONE).len(), 3);
     }
 }
