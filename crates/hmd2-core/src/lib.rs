@@ -17,6 +17,7 @@
 pub mod calibration;
 pub mod error;
 pub mod features;
+pub mod golden;
 pub mod io;
 pub mod kinematics;
 pub mod metrics;

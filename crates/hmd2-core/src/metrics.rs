@@ -15,7 +15,7 @@ use glam::Vec3;
 use crate::error::{Error, ErrorKind, Result};
 
 fn check(pred: &[Vec3], gt: &[Vec3], joints: usize) -> Result<usize> {
-    if joints == 0 || pred.len() != gt.len() || pred.len() % joints != 0 {
+    if joints == 0 || pred.len() != gt.len() || !pred.len().is_multiple_of(joints) {
         return Err(Error::invalid(
             "metrics",
             ErrorKind::Shape,

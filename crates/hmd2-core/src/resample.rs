@@ -25,7 +25,7 @@ pub fn sample_points(times_s: &[f64], fps: f64) -> Result<Vec<SamplePoint>> {
         return Err(Error::invalid("resampling", ErrorKind::NotFinite, format!("fps {fps} is not positive")));
     }
     for (i, w) in times_s.windows(2).enumerate() {
-        if !(w[1] > w[0]) {
+        if w[1].partial_cmp(&w[0]) != Some(std::cmp::Ordering::Greater) {
             return Err(Error::invalid(
                 "resampling",
                 ErrorKind::NonMonotonic,

@@ -1,0 +1,34 @@
+# hmd2 — the two newcomer commands: `make demo` and `make test`. Both set themselves up.
+SHELL := /bin/bash
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+
+.PHONY: demo test venv lint rust-test py-test golden
+
+$(STAMP): training/requirements.txt
+	test -x $(PY) || python3 -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -r training/requirements.txt
+	touch $(STAMP)
+
+venv: $(STAMP)
+
+demo: venv
+	cargo run --release -p hmd2-cli -- demo
+
+lint:
+	cargo fmt --all -- --check
+	cargo clippy --workspace --all-targets -- -D warnings
+
+rust-test: venv
+	cargo test --workspace
+
+py-test: venv
+	cd training && ../$(PY) -m pytest -q
+
+test: lint rust-test py-test
+
+# Rewrite tests/golden/ after a deliberate change of a definition in hmd2-core.
+golden:
+	cargo run -p hmd2-cli -- golden --out tests/golden
