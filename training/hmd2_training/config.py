@@ -1,0 +1,58 @@
+"""Configuration dataclasses: one place for every size and hyper-parameter.
+
+Sizes are chosen for the engine's budget (DESIGN.md §7): a window of T = 120 frames (2 s at
+60 Hz; half of the Bandai-Namco clips are shorter than 4 s), width 256, 4 Transformer layers —
+about 1 GFLOP per denoiser step, ~8 ms fp32 / ~3 ms int8 on one core of the dev machine.
+"""
+from dataclasses import dataclass, field, asdict
+
+
+@dataclass
+class ModelConfig:
+    n_joints: int = 22          # the package's skeleton (Bandai-Namco: 22 joints)
+    head_dim: int = 18          # hmd2-core head features, version 1
+    pc_dim: int = 128           # PC autoencoder latent; 0 = no PC condition (the paper's ablation)
+    image_dim: int = 0          # optional image embedding (0 = none)
+    window: int = 120           # T frames per window
+    width: int = 256            # latent width d
+    layers: int = 4
+    heads: int = 4
+    ffn_mult: int = 4
+    encoder_hidden: int = 512   # the MLP that maps a token down to the latent width
+    dropout: float = 0.1
+
+    @property
+    def motion_dim(self) -> int:
+        return self.n_joints * 6
+
+
+@dataclass
+class DiffusionConfig:
+    train_steps: int = 1000     # N of the cosine schedule
+    sample_steps: int = 5       # DDIM steps S (the paper's Tab. 3: MPJPE best at 5)
+    eta: float = 0.0
+    cosine_s: float = 0.008
+
+
+@dataclass
+class TrainConfig:
+    data: str = "data/tensors"
+    out: str = "runs/hmd2"
+    kind: str = "diffusion"     # diffusion | diffusion_nopc | regressor | pc_autoencoder
+    batch: int = 32
+    lr: float = 2e-4
+    weight_decay: float = 0.0
+    max_steps: int = 20000
+    max_minutes: float = 60.0
+    cond_drop_pc: float = 0.2   # probability of dropping the PC condition (classifier-free guidance)
+    cond_drop_image: float = 0.2
+    velocity_loss: float = 1.0  # weight of the frame-to-frame rotation difference loss
+    log_every: int = 50
+    ckpt_every: int = 500
+    seed: int = 0
+    threads: int = 1
+    model: ModelConfig = field(default_factory=ModelConfig)
+    diffusion: DiffusionConfig = field(default_factory=DiffusionConfig)
+
+    def to_dict(self):
+        return asdict(self)

@@ -1,0 +1,93 @@
+"""Shapes, conditioning, schedule and sampler properties of the training package."""
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+
+from hmd2_training.config import ModelConfig
+from hmd2_training import diffusion as D
+from hmd2_training.model import Denoiser, HeadOnlyRegressor, PCAutoencoder
+
+TINY = ModelConfig(n_joints=3, window=16, width=32, layers=2, heads=2, encoder_hidden=48, dropout=0.0)
+
+
+def inputs(cfg, B=2):
+    g = torch.Generator().manual_seed(0)
+    T = cfg.window
+    return dict(x_t=torch.randn(B, T, cfg.motion_dim, generator=g), t=torch.tensor([10.0, 500.0][:B]),
+                head=torch.randn(B, T, cfg.head_dim, generator=g), pc=torch.randn(B, T, cfg.pc_dim, generator=g),
+                pc_keep=torch.ones(B), image=torch.zeros(B, T, cfg.image_dim), image_keep=torch.zeros(B))
+
+
+def test_pc_autoencoder_shapes_and_range():
+    ae = PCAutoencoder()
+    v = torch.rand(4, 10, 10, 10) * 0.1
+    z = ae.encode(v)
+    assert z.shape == (4, 128)
+    with torch.no_grad():
+        r = ae(v)
+    assert r.shape == v.shape and float(r.min()) >= 0 and float(r.max()) <= 0.1
+
+
+def test_denoiser_shapes_and_pc_dropout_uses_null_feature():
+    torch.manual_seed(0)
+    m = Denoiser(TINY).eval()
+    for blk in m.blocks:  # adaLN-Zero starts as identity; perturb so conditions matter
+        torch.nn.init.normal_(blk.ada.weight, std=0.1)
+    torch.nn.init.normal_(m.final_ada.weight, std=0.1)
+    a = inputs(TINY)
+    y = m(**a)
+    assert y.shape == a["x_t"].shape
+    dropped = dict(a, pc_keep=torch.zeros(2))
+    other_pc = dict(dropped, pc=torch.randn_like(a["pc"]))
+    # With the PC dropped, the PC input has no influence.
+    assert torch.allclose(m(**dropped), m(**other_pc), atol=1e-6)
+    assert not torch.allclose(m(**a), m(**dict(a, pc=torch.randn_like(a["pc"]))), atol=1e-4)
+
+
+def test_layers_are_initialised_independently():
+    m = Denoiser(TINY)
+    w0, w1 = m.blocks[0].attn.qkv.weight, m.blocks[1].attn.qkv.weight
+    assert not torch.equal(w0, w1)
+
+
+def test_no_pc_model_has_no_pc_input():
+    cfg = ModelConfig(**{**TINY.__dict__, "pc_dim": 0})
+    m = Denoiser(cfg)
+    assert m.encoder[0].in_features == cfg.motion_dim + cfg.head_dim
+    a = inputs(cfg)
+    assert m(**a).shape == a["x_t"].shape
+
+
+def test_regressor_shapes():
+    m = HeadOnlyRegressor(TINY)
+    assert m(torch.randn(2, TINY.window, 18)).shape == (2, TINY.window, TINY.motion_dim)
+
+
+def test_cosine_schedule():
+    a = D.cosine_alphas_cumprod(1000)
+    assert a.shape == (1000,) and np.all(np.diff(a) < 0) and 0.99 < a[0] <= 1 and a[-1] < 1e-3
+    ts = D.ddim_timesteps(1000, 5)
+    assert list(ts) == [999, 749, 500, 250, 0]
+
+
+def test_ddim_recovers_x0_of_a_perfect_denoiser_and_inpaints():
+    a = D.cosine_alphas_cumprod(1000)
+    target = torch.randn(1, 8, 4)
+    out = D.ddim_sample(lambda x, t: target, target.shape, a, steps=5, eta=0.5,
+                        generator=torch.Generator().manual_seed(1))
+    assert torch.allclose(out, target, atol=1e-5)
+    known = torch.zeros_like(target)
+    mask = torch.zeros_like(target)
+    mask[:, :3] = 1
+    out = D.ddim_sample(lambda x, t: target, target.shape, a, steps=3, known_x0=known, known_mask=mask,
+                        generator=torch.Generator().manual_seed(1))
+    assert torch.allclose(out[:, :3], known[:, :3]) and torch.allclose(out[:, 3:], target[:, 3:], atol=1e-5)
+
+
+def test_ddim_is_deterministic_for_a_seed():
+    a = D.cosine_alphas_cumprod(100)
+    f = lambda x, t: 0.5 * x
+    s1 = D.ddim_sample(f, (1, 4, 2), a, 4, eta=1.0, generator=torch.Generator().manual_seed(3))
+    s2 = D.ddim_sample(f, (1, 4, 2), a, 4, eta=1.0, generator=torch.Generator().manual_seed(3))
+    assert torch.equal(s1, s2)
