@@ -69,6 +69,62 @@ impl Motion {
         self.frames().saturating_sub(1) as f64 / self.fps
     }
 
+    /// The same motion seen from another world frame: `T_new_old · G_j` for every joint.
+    #[allow(non_snake_case)]
+    pub fn transformed(&self, T_new_old: &Iso3) -> Motion {
+        let j = self.joints();
+        let root_offset = self.offsets.first().copied().unwrap_or(Vec3::ZERO);
+        let mut m = self.clone();
+        for f in 0..self.frames() {
+            let r = &mut m.local_rotations[f * j];
+            *r = (T_new_old.rotation * *r).normalize();
+            let p = T_new_old.transform_point(self.root_translations[f] + root_offset);
+            m.root_translations[f] = p - root_offset;
+        }
+        m
+    }
+
+    /// Estimates `R_joint_head` (the skeleton's `head_frame`) for skeletons whose head joint frame
+    /// is not the head convention (e.g. BVH bones along their local X): per frame, the head frame
+    /// is taken as level, facing the body's forward direction `left × up`, where `left` is the
+    /// horizontal vector from the right to the left hip (the pelvis children named left/right);
+    /// the per-frame `G_headᵀ · R_world_headframe` are averaged (sign-aligned quaternion mean).
+    pub fn estimate_head_frame(&self) -> Result<Quat> {
+        let skel = &self.skeleton;
+        let pelvis = skel.groups.pelvis;
+        let side = |want_left: bool| {
+            skel.children(pelvis).find(|&c| crate::skeleton::is_left(&skel.joints[c].name) == Some(want_left))
+        };
+        let (Some(l), Some(r)) = (side(true), side(false)) else {
+            return Err(Error::invalid(
+                format!("skeleton {}", skel.name),
+                ErrorKind::UnknownJoint,
+                "no left/right hip joints under the pelvis to estimate the facing direction",
+            ));
+        };
+        let j = self.joints();
+        let h = skel.head();
+        let g = self.global_transforms();
+        let mut sum = glam::Vec4::ZERO;
+        let mut first: Option<Quat> = None;
+        for f in 0..self.frames() {
+            let fr = &g[f * j..(f + 1) * j];
+            let left = fr[l].translation - fr[r].translation;
+            let Some(left_h) = Vec3::new(left.x, left.y, 0.0).try_normalize() else { continue };
+            let forward = left_h.cross(Vec3::Z);
+            let r_world_head = Quat::from_mat3(&glam::Mat3::from_cols(forward, left_h, Vec3::Z));
+            let mut q = (fr[h].rotation.inverse() * r_world_head).normalize();
+            let reference = *first.get_or_insert(q);
+            if q.dot(reference) < 0.0 {
+                q = -q;
+            }
+            sum += glam::Vec4::from(q);
+        }
+        sum.try_normalize()
+            .map(Quat::from_vec4)
+            .ok_or_else(|| Error::invalid("head frame", ErrorKind::Empty, "no frame with distinct hip positions"))
+    }
+
     /// Local rotations of frame `f`.
     pub fn frame_rotations(&self, f: usize) -> &[Quat] {
         let j = self.joints();
@@ -104,5 +160,44 @@ impl Motion {
         let h = self.skeleton.head();
         let hf = Iso3::from_rotation(self.skeleton.head_frame);
         self.global_transforms().chunks(j).map(|g| g[h] * hf).collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn head_frame_of_xsens_standing_pose_is_identity() {
+        let skel = Skeleton::xsens23();
+        let offsets = skel.rest_offsets();
+        let rots = vec![Quat::IDENTITY; skel.len()];
+        let m = Motion::new(skel.clone(), offsets.clone(), 60.0, rots.clone(), vec![Vec3::ZERO]).unwrap();
+        let hf = m.estimate_head_frame().unwrap();
+        assert!(crate::rotation::angle_between_rad(hf, Quat::IDENTITY) < 1e-4);
+        // A skeleton whose head joint is rotated by −90° about Y (local X along the neck) gets the
+        // inverse as its head frame, whatever the body's yaw.
+        let mut rots = rots;
+        rots[0] = Quat::from_rotation_z(0.8);
+        rots[6] = Quat::from_rotation_y(-std::f32::consts::FRAC_PI_2);
+        let m = Motion::new(skel, offsets, 60.0, rots, vec![Vec3::ZERO]).unwrap();
+        let hf = m.estimate_head_frame().unwrap();
+        assert!(crate::rotation::angle_between_rad(hf, Quat::from_rotation_y(std::f32::consts::FRAC_PI_2)) < 1e-4);
+    }
+
+    #[test]
+    fn transformed_moves_every_joint_rigidly() {
+        let skel = Skeleton::xsens23();
+        let offsets = skel.rest_offsets();
+        let rots: Vec<Quat> = (0..2 * skel.len()).map(|i| Quat::from_rotation_x(0.1 * i as f32)).collect();
+        let m =
+            Motion::new(skel, offsets, 60.0, rots, vec![Vec3::new(0.0, 0.0, 1.0), Vec3::new(0.1, 0.0, 1.0)]).unwrap();
+        #[allow(non_snake_case)]
+        let T = Iso3::new(Quat::from_rotation_z(1.0), Vec3::new(3.0, -2.0, 0.5));
+        let a = m.global_positions();
+        let b = m.transformed(&T).global_positions();
+        for (p, q) in a.iter().zip(&b) {
+            assert!((T.transform_point(*p) - *q).length() < 1e-5);
+        }
     }
 }

@@ -172,6 +172,24 @@ impl Skeleton {
     }
 }
 
+/// The side a joint name says: `Some(true)` for left (`left…`, `l_…`, `…_l`), `Some(false)` for
+/// right, `None` when the name says neither.
+pub fn is_left(name: &str) -> Option<bool> {
+    let n = name.to_ascii_lowercase();
+    if n.contains("left") || n.starts_with("l_") || n.ends_with("_l") || n.starts_with("l.") || n.ends_with(".l") {
+        Some(true)
+    } else if n.contains("right")
+        || n.starts_with("r_")
+        || n.ends_with("_r")
+        || n.starts_with("r.")
+        || n.ends_with(".r")
+    {
+        Some(false)
+    } else {
+        None
+    }
+}
+
 fn validate_topology(name: &str, joints: &[Joint]) -> Result<()> {
     if joints.is_empty() {
         return Err(Error::invalid(format!("skeleton {name}"), ErrorKind::Empty, "no joints"));

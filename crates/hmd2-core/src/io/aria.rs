@@ -307,6 +307,120 @@ pub fn find_mps_files(dir: &Path) -> Option<MpsFiles> {
     None
 }
 
+/// Writes a trajectory as `closed_loop_trajectory.csv` with the MPS column set (velocities are
+/// finite differences in the device frame, gravity `(0, 0, −9.81)`, `graph_uid` constant, ECEF
+/// columns zero). `.gz` paths are gzipped.
+pub fn write_trajectory(path: &Path, trajectory: &Trajectory) -> Result<()> {
+    let mut w = csv_writer(path)?;
+    let header = [
+        "graph_uid",
+        "tracking_timestamp_us",
+        "utc_timestamp_ns",
+        "tx_world_device",
+        "ty_world_device",
+        "tz_world_device",
+        "qx_world_device",
+        "qy_world_device",
+        "qz_world_device",
+        "qw_world_device",
+        "device_linear_velocity_x_device",
+        "device_linear_velocity_y_device",
+        "device_linear_velocity_z_device",
+        "angular_velocity_x_device",
+        "angular_velocity_y_device",
+        "angular_velocity_z_device",
+        "gravity_x_world",
+        "gravity_y_world",
+        "gravity_z_world",
+        "quality_score",
+        "geo_available",
+        "tx_ecef_device",
+        "ty_ecef_device",
+        "tz_ecef_device",
+        "qx_ecef_device",
+        "qy_ecef_device",
+        "qz_ecef_device",
+        "qw_ecef_device",
+    ];
+    let io = |e: csv::Error| Error::io(path, std::io::Error::other(e.to_string()));
+    w.write_record(header).map_err(io)?;
+    let n = trajectory.len();
+    for i in 0..n {
+        let pose = &trajectory.T_world_device[i];
+        let (a, b) = if i + 1 < n { (i, i + 1) } else { (i.saturating_sub(1), i) };
+        let dt = ((trajectory.timestamps_us[b] - trajectory.timestamps_us[a]) as f32 * 1e-6).max(1e-6);
+        let (pa, pb) = (&trajectory.T_world_device[a], &trajectory.T_world_device[b]);
+        let v_device = pose.rotation.inverse() * ((pb.translation - pa.translation) / dt);
+        let w_device = (pa.rotation.inverse() * pb.rotation).to_scaled_axis() / dt;
+        let g = trajectory.gravity_world.as_ref().map_or(Vec3::new(0.0, 0.0, -9.81), |g| g[i]);
+        let q = pose.rotation;
+        let t = pose.translation;
+        let rec = [
+            "00000000-0000-0000-0000-000000000000".to_string(),
+            trajectory.timestamps_us[i].to_string(),
+            (trajectory.timestamps_us[i] * 1000).to_string(),
+            format!("{:.6}", t.x),
+            format!("{:.6}", t.y),
+            format!("{:.6}", t.z),
+            format!("{:.9}", q.x),
+            format!("{:.9}", q.y),
+            format!("{:.9}", q.z),
+            format!("{:.9}", q.w),
+            format!("{:.6}", v_device.x),
+            format!("{:.6}", v_device.y),
+            format!("{:.6}", v_device.z),
+            format!("{:.6}", w_device.x),
+            format!("{:.6}", w_device.y),
+            format!("{:.6}", w_device.z),
+            format!("{:.6}", g.x),
+            format!("{:.6}", g.y),
+            format!("{:.6}", g.z),
+            format!("{}", trajectory.quality_score[i]),
+            "0".into(),
+            "0".into(),
+            "0".into(),
+            "0".into(),
+            "0".into(),
+            "0".into(),
+            "0".into(),
+            "1".into(),
+        ];
+        w.write_record(&rec).map_err(io)?;
+    }
+    w.flush().map_err(|e| Error::io(path, e))
+}
+
+/// Writes points as `semidense_points.csv[.gz]` (`uid, graph_uid, px_world, py_world, pz_world,
+/// inv_dist_std, dist_std`).
+pub fn write_points(path: &Path, points: &PointCloud) -> Result<()> {
+    let mut w = csv_writer(path)?;
+    let io = |e: csv::Error| Error::io(path, std::io::Error::other(e.to_string()));
+    w.write_record(["uid", "graph_uid", "px_world", "py_world", "pz_world", "inv_dist_std", "dist_std"]).map_err(io)?;
+    for (i, p) in points.positions.iter().enumerate() {
+        w.write_record(&[
+            i.to_string(),
+            "00000000-0000-0000-0000-000000000000".to_string(),
+            format!("{:.6}", p.x),
+            format!("{:.6}", p.y),
+            format!("{:.6}", p.z),
+            format!("{:.6}", points.inv_dist_std[i]),
+            format!("{:.6}", points.dist_std[i]),
+        ])
+        .map_err(io)?;
+    }
+    w.flush().map_err(|e| Error::io(path, e))
+}
+
+fn csv_writer(path: &Path) -> Result<csv::Writer<Box<dyn std::io::Write>>> {
+    let f = std::fs::File::create(path).map_err(|e| Error::io(path, e))?;
+    let out: Box<dyn std::io::Write> = if path.extension().is_some_and(|e| e == "gz") {
+        Box::new(flate2::write::GzEncoder::new(std::io::BufWriter::new(f), flate2::Compression::fast()))
+    } else {
+        Box::new(std::io::BufWriter::new(f))
+    };
+    Ok(csv::Writer::from_writer(out))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -354,6 +468,32 @@ mod tests {
         // Line numbers point at the bad row.
         let p = write(d.path(), "line.csv", &format!("{HEADER}{}{}{}", row(10, "0"), row(20, "0"), row(30, "inf")));
         assert!(read_trajectory(&p).unwrap_err().to_string().contains("line 4"));
+    }
+
+    #[test]
+    fn write_then_read_round_trip() {
+        let d = tempfile::tempdir().unwrap();
+        let traj = Trajectory {
+            timestamps_us: vec![0, 16_667, 33_333],
+            T_world_device: (0..3)
+                .map(|i| Iso3::new(glam::Quat::from_rotation_z(0.1 * i as f32), Vec3::new(i as f32, 0.5, -0.25)))
+                .collect(),
+            quality_score: vec![1.0; 3],
+            gravity_world: None,
+        };
+        let p = d.path().join("closed_loop_trajectory.csv");
+        write_trajectory(&p, &traj).unwrap();
+        let back = read_trajectory(&p).unwrap();
+        assert_eq!(back.timestamps_us, traj.timestamps_us);
+        for (a, b) in back.T_world_device.iter().zip(&traj.T_world_device) {
+            assert!((a.translation - b.translation).length() < 1e-5);
+            assert!(a.rotation.dot(b.rotation).abs() > 1.0 - 1e-7);
+        }
+        let pc =
+            PointCloud { positions: vec![Vec3::new(1.0, 2.0, 3.0)], inv_dist_std: vec![0.0005], dist_std: vec![0.01] };
+        let p = d.path().join("semidense_points.csv.gz");
+        write_points(&p, &pc).unwrap();
+        assert_eq!(read_points(&p).unwrap(), pc);
     }
 
     #[test]
