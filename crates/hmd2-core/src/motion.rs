@@ -84,6 +84,34 @@ impl Motion {
         m
     }
 
+    /// Drops a root joint that never rotates — identity rotation in every frame and one child
+    /// (Bandai-Namco's `joint_Root`; its translation, if any, moves into the child's) — so the
+    /// body's pelvis becomes the root: the model predicts the root's orientation in the window's
+    /// canonical frame, which must be the pelvis, not a static placeholder. Returns `None` (and
+    /// changes nothing) when the root is not static.
+    pub fn drop_static_root(&self) -> Result<Option<Motion>> {
+        let j = self.joints();
+        let root_static = j > 1
+            && self.skeleton.children(0).count() == 1
+            && self.local_rotations.iter().step_by(j).all(|q| crate::rotation::angle_between_rad(*q, Quat::IDENTITY) < 1e-6);
+        if !root_static {
+            return Ok(None);
+        }
+        let joints: Vec<crate::skeleton::Joint> = self.skeleton.joints[1..]
+            .iter()
+            .map(|x| crate::skeleton::Joint { name: x.name.clone(), parent: x.parent.and_then(|p| p.checked_sub(1)), offset: x.offset })
+            .collect();
+        let skeleton = Skeleton::new(self.skeleton.name.clone(), joints, self.skeleton.head_frame)?;
+        // The new root's world position per frame is its old FK position, kept in the translation
+        // (so the new root's offset is zero).
+        let mut offsets = self.offsets[1..].to_vec();
+        offsets[0] = Vec3::ZERO;
+        let g = self.global_transforms();
+        let roots = (0..self.frames()).map(|f| g[f * j + 1].translation).collect();
+        let rots = self.local_rotations.chunks(j).flat_map(|fr| fr[1..].iter().copied()).collect();
+        Motion::new(skeleton, offsets, self.fps, rots, roots).map(Some)
+    }
+
     /// Estimates `R_joint_head` (the skeleton's `head_frame`) for skeletons whose head joint frame
     /// is not the head convention (e.g. BVH bones along their local X): per frame, the head frame
     /// is taken as level, facing the body's forward direction `left × up`, where `left` is the
@@ -183,6 +211,32 @@ mod tests {
         let m = Motion::new(skel, offsets, 60.0, rots, vec![Vec3::ZERO]).unwrap();
         let hf = m.estimate_head_frame().unwrap();
         assert!(crate::rotation::angle_between_rad(hf, Quat::from_rotation_y(std::f32::consts::FRAC_PI_2)) < 1e-4);
+    }
+
+    #[test]
+    fn static_root_is_dropped_and_positions_kept() {
+        let j = |name: &str, parent: Option<usize>, o: [f32; 3]| crate::skeleton::Joint { name: name.into(), parent, offset: Vec3::from_array(o) };
+        let skel = Skeleton::new(
+            "t",
+            vec![j("joint_Root", None, [0.0; 3]), j("Hips", Some(0), [0.1, 0.9, -4.0]), j("Head", Some(1), [0.0, 0.0, 0.7])],
+            Quat::IDENTITY,
+        )
+        .unwrap();
+        let rots = vec![Quat::IDENTITY, Quat::from_rotation_z(0.3), Quat::from_rotation_x(0.2)];
+        let m = Motion::new(skel, vec![Vec3::ZERO, Vec3::new(0.1, 0.9, -4.0), Vec3::new(0.0, 0.0, 0.7)], 30.0, rots, vec![Vec3::ZERO]).unwrap();
+        let d = m.drop_static_root().unwrap().unwrap();
+        assert_eq!(d.joints(), 2);
+        assert_eq!(d.skeleton.joints[0].name, "Hips");
+        let (a, b) = (m.global_positions(), d.global_positions());
+        assert!((a[1] - b[0]).length() < 1e-6 && (a[2] - b[1]).length() < 1e-6);
+        // A rotating root is kept; a translating one is dropped with its translation kept.
+        let mut moving = m.clone();
+        moving.local_rotations[0] = Quat::from_rotation_z(0.1);
+        assert!(moving.drop_static_root().unwrap().is_none());
+        let mut shifted = m.clone();
+        shifted.root_translations[0] = Vec3::X;
+        let d = shifted.drop_static_root().unwrap().unwrap();
+        assert!((shifted.global_positions()[2] - d.global_positions()[1]).length() < 1e-6);
     }
 
     #[test]
