@@ -3,6 +3,7 @@
 //! a typed [`crate::Error`] naming the file, the place and the problem.
 
 pub mod aria;
+pub mod bvh;
 
 use std::fs::File;
 use std::io::{BufReader, Read};
