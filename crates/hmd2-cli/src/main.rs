@@ -2,6 +2,7 @@
 
 use clap::{Parser, Subcommand};
 
+mod dataset;
 mod golden;
 mod inspect;
 
@@ -19,6 +20,8 @@ enum Command {
     Inspect(inspect::InspectArgs),
     /// Write the golden files (rotations, FK, stitching, head features) that the Python side checks.
     Golden(golden::GoldenArgs),
+    /// Build HMD-like training sequences (trajectory, SLAM points, body) and tensors from mocap.
+    Dataset(dataset::DatasetArgs),
     /// Run the shipped model on the shipped sample (needs a model package).
     Demo,
 }
@@ -28,8 +31,11 @@ fn main() -> anyhow::Result<()> {
     match &cli.command {
         Command::Inspect(a) => inspect::run(a),
         Command::Golden(a) => golden::run(a),
+        Command::Dataset(a) => dataset::run(a),
         Command::Demo => {
-            println!("hmd2 demo: no model package is shipped yet (models/ is empty); it lands with the inference issue.");
+            println!(
+                "hmd2 demo: no model package is shipped yet (models/ is empty); it lands with the inference issue."
+            );
             println!("Meanwhile: hmd2 inspect ../shared/data/aria-mps-sample");
             Ok(())
         }
