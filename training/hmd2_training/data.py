@@ -1,0 +1,72 @@
+"""Reads the tensors `hmd2 dataset` exports (see crates/hmd2-cli/src/dataset/tensors.rs for the
+layout). Nothing here recomputes a feature: head features, canonical frames and voxel grids come
+from the Rust engine; this module only gathers, normalises and batches them.
+"""
+import json
+import pathlib
+
+import numpy as np
+import torch
+
+VOXEL_SCALE = 0.1 / 255.0  # voxels_u8 → metres
+
+
+class Split:
+    """One split (train/val/test) of exported windows, memory-mapped."""
+
+    def __init__(self, root, name: str):
+        d = pathlib.Path(root) / name
+        self.dir = d
+        self.head = np.load(d / "head_features.npy", mmap_mode="r")        # [W, T, 18]
+        self.motion = np.load(d / "motion_6d.npy", mmap_mode="r")          # [W, T, J*6]
+        self.frame_index = np.load(d / "frame_index.npy", mmap_mode="r")   # [W, T]
+        self.valid = np.load(d / "valid.npy", mmap_mode="r")               # [W, T]
+        self.window_sequence = np.load(d / "window_sequence.npy")          # [W]
+        self.voxels_u8 = np.load(d / "voxels_u8.npy", mmap_mode="r")       # [F, 10, 10, 10]
+        self.bone_offsets = np.load(d / "bone_offsets.npy")                # [S, J, 3]
+        self.sequences = json.loads((d / "sequences.json").read_text())
+        self.skeleton = json.loads((d / "skeleton.json").read_text())
+        self.pc_features = None
+        pcf = d / "pc_features.npy"
+        if pcf.exists():
+            self.pc_features = np.load(pcf, mmap_mode="r")                  # [F, 128] float16
+
+    def __len__(self):
+        return self.head.shape[0]
+
+    @property
+    def window(self):
+        return self.head.shape[1]
+
+    def voxels(self, rows):
+        return torch.from_numpy(np.asarray(self.voxels_u8[rows], dtype=np.float32) * VOXEL_SCALE)
+
+
+def normalization_stats(split: Split, max_windows: int = 4000, seed: int = 0):
+    """Per-dimension mean/std of head features (and PC features when present) over valid frames
+    of (a sample of) the split. Std is floored at 1e-3 so constant dimensions stay finite."""
+    rng = np.random.default_rng(seed)
+    idx = np.sort(rng.choice(len(split), size=min(max_windows, len(split)), replace=False))
+    valid = np.asarray(split.valid[idx]).astype(bool)
+    head = np.asarray(split.head[idx])[valid]
+    stats = {"head_mean": head.mean(0), "head_std": np.maximum(head.std(0), 1e-3)}
+    if split.pc_features is not None:
+        rows = np.asarray(split.frame_index[idx])[valid]
+        pc = np.asarray(split.pc_features[np.unique(rows)], dtype=np.float32)
+        stats["pc_mean"], stats["pc_std"] = pc.mean(0), np.maximum(pc.std(0), 1e-3)
+    return {k: v.astype(np.float32) for k, v in stats.items()}
+
+
+def batch(split: Split, idx, stats, need_pc: bool):
+    """Tensors for windows ``idx``: head (normalised), motion, valid, [pc (normalised)]."""
+    idx = np.sort(np.asarray(idx))
+    out = {
+        "head": torch.from_numpy((np.asarray(split.head[idx]) - stats["head_mean"]) / stats["head_std"]),
+        "motion": torch.from_numpy(np.array(split.motion[idx])),
+        "valid": torch.from_numpy(np.asarray(split.valid[idx]).astype(np.float32)),
+    }
+    if need_pc:
+        rows = np.asarray(split.frame_index[idx])
+        pc = np.asarray(split.pc_features[rows.reshape(-1)], dtype=np.float32).reshape(*rows.shape, -1)
+        out["pc"] = torch.from_numpy((pc - stats["pc_mean"]) / stats["pc_std"])
+    return out

@@ -1,0 +1,172 @@
+"""Training loops for the PC autoencoder, the HMD² denoiser (with or without the PC condition)
+and the head-only regressor. Resumes from ``<out>/ckpt.pt`` when it exists, so a long run can
+span sessions.
+
+    python -m hmd2_training.train --kind pc_autoencoder --data data/tensors --out runs/pc_ae
+    python -m hmd2_training.train --kind diffusion --data data/tensors --out runs/hmd2 --pc-ae runs/pc_ae
+    python -m hmd2_training.train --kind diffusion_nopc --data data/tensors --out runs/hmd2_nopc
+    python -m hmd2_training.train --kind regressor --data data/tensors --out runs/regressor
+"""
+import argparse
+import dataclasses
+import json
+import pathlib
+import time
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from . import diffusion as D
+from .config import DiffusionConfig, ModelConfig, TrainConfig
+from .data import Split, batch, normalization_stats
+from .model import Denoiser, HeadOnlyRegressor, PCAutoencoder
+
+
+def build_model(cfg: TrainConfig):
+    if cfg.kind == "pc_autoencoder":
+        return PCAutoencoder(cfg.model.pc_dim or 128)
+    if cfg.kind == "regressor":
+        return HeadOnlyRegressor(cfg.model)
+    return Denoiser(cfg.model)
+
+
+def masked_mean(x, valid):
+    """Mean of x [B, T, ...] over valid frames."""
+    w = valid.view(*valid.shape, *([1] * (x.dim() - 2)))
+    return (x * w).sum() / (w.sum() * x[0, 0].numel()).clamp(min=1)
+
+
+def motion_loss(pred, target, valid, velocity_weight: float, l1: bool = False):
+    err = (pred - target).abs() if l1 else (pred - target) ** 2
+    loss = masked_mean(err, valid)
+    if velocity_weight:
+        dv = (pred[:, 1:] - pred[:, :-1]) - (target[:, 1:] - target[:, :-1])
+        dv = dv.abs() if l1 else dv ** 2
+        loss = loss + velocity_weight * masked_mean(dv, valid[:, 1:] * valid[:, :-1])
+    return loss
+
+
+@torch.no_grad()
+def encode_pc_features(ae: PCAutoencoder, split: Split, chunk: int = 4096):
+    """Writes ``pc_features.npy`` [F, 128] float16 for every voxel row of the split."""
+    ae.eval()
+    F_ = split.voxels_u8.shape[0]
+    out = np.lib.format.open_memmap(split.dir / "pc_features.npy", mode="w+", dtype=np.float16, shape=(F_, ae.encoder[-3].out_channels))
+    for s in range(0, F_, chunk):
+        out[s:s + chunk] = ae.encode(split.voxels(np.arange(s, min(s + chunk, F_)))).numpy().astype(np.float16)
+    out.flush()
+    split.pc_features = np.load(split.dir / "pc_features.npy", mmap_mode="r")
+
+
+def train(cfg: TrainConfig, pc_ae_dir=None):
+    torch.set_num_threads(cfg.threads)
+    torch.manual_seed(cfg.seed)
+    out = pathlib.Path(cfg.out)
+    out.mkdir(parents=True, exist_ok=True)
+    train_split, val_split = Split(cfg.data, "train"), Split(cfg.data, "val")
+    cfg.model.window = train_split.window
+    cfg.model.n_joints = len(train_split.skeleton["names"])
+    if cfg.kind in ("diffusion_nopc", "regressor"):
+        cfg.model.pc_dim = 0
+    need_pc = cfg.kind == "diffusion"
+    if need_pc:
+        ae = PCAutoencoder(cfg.model.pc_dim)
+        ae.load_state_dict(torch.load(pathlib.Path(pc_ae_dir) / "model.pt"))
+        for s in (train_split, val_split):
+            if s.pc_features is None:
+                encode_pc_features(ae, s)
+    model = build_model(cfg)
+    opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    step, elapsed = 0, 0.0
+    ckpt = out / "ckpt.pt"
+    if ckpt.exists():
+        st = torch.load(ckpt, weights_only=False)
+        model.load_state_dict(st["model"]), opt.load_state_dict(st["opt"])
+        step, elapsed = st["step"], st["elapsed"]
+        print(f"resumed at step {step}")
+    stats = normalization_stats(train_split) if cfg.kind != "pc_autoencoder" else {}
+    alphas = torch.tensor(D.cosine_alphas_cumprod(cfg.diffusion.train_steps, cfg.diffusion.cosine_s), dtype=torch.float32)
+    rng = np.random.default_rng(cfg.seed + step)
+    log = open(out / "log.jsonl", "a")
+    t_start = time.time() - elapsed
+
+    def loss_on(split, idx, train_mode: bool):
+        if cfg.kind == "pc_autoencoder":
+            rows = rng.integers(0, split.voxels_u8.shape[0], size=len(idx))
+            v = split.voxels(np.sort(rows))
+            return F.mse_loss(model(v), v) / 0.01  # in units of (0.1 m)²
+        b = batch(split, idx, stats, need_pc)
+        B, T = b["motion"].shape[:2]
+        if cfg.kind == "regressor":
+            return motion_loss(model(b["head"]), b["motion"], b["valid"], cfg.velocity_loss, l1=True)
+        t = torch.from_numpy(rng.integers(0, cfg.diffusion.train_steps, size=B))
+        noise = torch.randn_like(b["motion"])
+        x_t = D.q_sample(b["motion"], t, alphas, noise)
+        keep_pc = torch.from_numpy((rng.random(B) >= (cfg.cond_drop_pc if train_mode else 0)).astype(np.float32))
+        pc = b.get("pc", torch.zeros(B, T, 0))
+        x0 = model(x_t, t.float(), b["head"], pc, keep_pc, torch.zeros(B, T, 0), torch.zeros(B))
+        return motion_loss(x0, b["motion"], b["valid"], cfg.velocity_loss)
+
+    while step < cfg.max_steps and (time.time() - t_start) < cfg.max_minutes * 60:
+        model.train()
+        idx = rng.choice(len(train_split), size=cfg.batch, replace=False)
+        loss = loss_on(train_split, idx, True)
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
+        opt.step()
+        step += 1
+        if step % cfg.log_every == 0 or step == 1:
+            model.eval()
+            with torch.no_grad():
+                vidx = np.random.default_rng(1).choice(len(val_split), size=min(4 * cfg.batch, len(val_split)), replace=False)
+                vloss = float(loss_on(val_split, vidx, False))
+            rec = {"step": step, "loss": float(loss), "val_loss": vloss, "minutes": (time.time() - t_start) / 60}
+            print(json.dumps(rec), flush=True)
+            log.write(json.dumps(rec) + "\n")
+            log.flush()
+        if step % cfg.ckpt_every == 0:
+            save(model, opt, step, time.time() - t_start, cfg, stats, out)
+    save(model, opt, step, time.time() - t_start, cfg, stats, out)
+    return model
+
+
+def save(model, opt, step, elapsed, cfg, stats, out: pathlib.Path):
+    tmp = out / "ckpt.pt.tmp"
+    torch.save({"model": model.state_dict(), "opt": opt.state_dict(), "step": step, "elapsed": elapsed}, tmp)
+    tmp.replace(out / "ckpt.pt")
+    torch.save(model.state_dict(), out / "model.pt")
+    (out / "config.json").write_text(json.dumps(cfg.to_dict(), indent=2))
+    np.savez(out / "stats.npz", **stats)
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--kind", required=True, choices=["pc_autoencoder", "diffusion", "diffusion_nopc", "regressor"])
+    p.add_argument("--data", required=True)
+    p.add_argument("--out", required=True)
+    p.add_argument("--pc-ae", help="run folder of the PC autoencoder (for --kind diffusion)")
+    for f in dataclasses.fields(TrainConfig):
+        if f.type in (int, float, "int", "float") and f.name not in ("seed",):
+            p.add_argument("--" + f.name.replace("_", "-"), type=type(f.default), default=f.default)
+    p.add_argument("--seed", type=int, default=0)
+    for f in dataclasses.fields(ModelConfig):
+        if f.name in ("width", "layers", "heads"):
+            p.add_argument("--" + f.name, type=int, default=f.default)
+    p.add_argument("--sample-steps", type=int, default=DiffusionConfig.sample_steps)
+    a = p.parse_args()
+    model = ModelConfig(width=a.width, layers=a.layers, heads=a.heads)
+    cfg = TrainConfig(data=a.data, out=a.out, kind=a.kind, model=model,
+                      diffusion=DiffusionConfig(sample_steps=a.sample_steps),
+                      **{f.name: getattr(a, f.name) for f in dataclasses.fields(TrainConfig)
+                         if f.type in (int, float, "int", "float")})
+    if a.kind == "pc_autoencoder" and a.lr == TrainConfig.lr:
+        cfg.lr = 1e-3  # the paper's Adam lr for the autoencoder
+    if a.kind == "diffusion" and not a.pc_ae:
+        p.error("--kind diffusion needs --pc-ae")
+    train(cfg, a.pc_ae)
+
+
+if __name__ == "__main__":
+    main()
