@@ -5,6 +5,7 @@ use clap::{Parser, Subcommand};
 mod dataset;
 mod golden;
 mod inspect;
+mod voxelize;
 
 /// hmd2 — full-body motion from the head trajectory and SLAM points of AR glasses.
 #[derive(Parser)]
@@ -22,6 +23,8 @@ enum Command {
     Golden(golden::GoldenArgs),
     /// Build HMD-like training sequences (trajectory, SLAM points, body) and tensors from mocap.
     Dataset(dataset::DatasetArgs),
+    /// Compute the environment feature (10×10×10 distance grids) of every 60 Hz frame of a sequence.
+    Voxelize(voxelize::VoxelizeArgs),
     /// Run the shipped model on the shipped sample (needs a model package).
     Demo,
 }
@@ -32,6 +35,7 @@ fn main() -> anyhow::Result<()> {
         Command::Inspect(a) => inspect::run(a),
         Command::Golden(a) => golden::run(a),
         Command::Dataset(a) => dataset::run(a),
+        Command::Voxelize(a) => voxelize::run(a),
         Command::Demo => {
             println!(
                 "hmd2 demo: no model package is shipped yet (models/ is empty); it lands with the inference issue."

@@ -280,6 +280,13 @@ impl GpuVoxelizer {
         Ok(())
     }
 
+    /// Sets the chunk size without the loop-cap check: only to show, on lavapipe, what the cap
+    /// does to an unchunked scan (see the loop-cap test). Never use it for results.
+    #[doc(hidden)]
+    pub fn set_chunk_size_unchecked(&mut self, chunk_size: u32) {
+        self.chunk_size = chunk_size.max(1);
+    }
+
     /// One frame's grid.
     pub fn voxelize_frame(&mut self, T_world_head: &Iso3) -> Result<Box<VoxelGrid>, VoxelError> {
         let mut out = Box::new([0.0; VOXELS_PER_FRAME]);
