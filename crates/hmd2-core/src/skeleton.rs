@@ -51,32 +51,35 @@ pub struct Skeleton {
 }
 
 /// Xsens 23-segment skeleton in Nymeria's order (DESIGN.md §3.3), with default offsets in
-/// metres taken from an average adult MVN calibration (segment frames are +X forward, +Y left,
-/// +Z up in the N-pose, so identity local rotations give the N-pose).
+/// metres **from the MVNX sample's segment definitions** (`xsens-mvnx-sample/test_mocap.mvnx`, one
+/// real adult MVN calibration): each offset is the `pos_b` of the joint point (`jL5S1`, `jL4L3`,
+/// `jRightHip`, …) in the parent segment, where the child segment's origin lies. Segment frames are
+/// +X forward, +Y left, +Z up in the N-pose, so identity local rotations give the N-pose (the
+/// sample's `identity` calibration frame). A test re-derives the table from the sample.
 const XSENS23: [(&str, i32, [f32; 3]); 23] = [
     ("Pelvis", -1, [0.0, 0.0, 0.0]),
-    ("L5", 0, [0.0, 0.0, 0.1150]),
-    ("L3", 1, [0.0, 0.0, 0.0933]),
-    ("T12", 2, [0.0, 0.0, 0.0842]),
-    ("T8", 3, [0.0, 0.0, 0.0938]),
-    ("Neck", 4, [0.0, 0.0, 0.2393]),
-    ("Head", 5, [0.0, 0.0, 0.0965]),
-    ("R_Shoulder", 4, [0.0, -0.0325, 0.1577]),
-    ("R_UpperArm", 7, [0.0, -0.1488, 0.0]),
-    ("R_Forearm", 8, [0.0, -0.2905, 0.0]),
-    ("R_Hand", 9, [0.0, -0.2354, 0.0]),
-    ("L_Shoulder", 4, [0.0, 0.0325, 0.1577]),
-    ("L_UpperArm", 11, [0.0, 0.1488, 0.0]),
-    ("L_Forearm", 12, [0.0, 0.2905, 0.0]),
-    ("L_Hand", 13, [0.0, 0.2354, 0.0]),
-    ("R_UpperLeg", 0, [0.0, -0.0897, 0.0]),
-    ("R_LowerLeg", 15, [0.0, 0.0, -0.4259]),
-    ("R_Foot", 16, [0.0, 0.0, -0.4252]),
-    ("R_Toe", 17, [0.1530, 0.0, -0.0778]),
-    ("L_UpperLeg", 0, [0.0, 0.0897, 0.0]),
-    ("L_LowerLeg", 19, [0.0, 0.0, -0.4259]),
-    ("L_Foot", 20, [0.0, 0.0, -0.4252]),
-    ("L_Toe", 21, [0.1530, 0.0, -0.0778]),
+    ("L5", 0, [-0.000220, 0.0, 0.114960]),
+    ("L3", 1, [0.000400, 0.0, 0.093251]),
+    ("T12", 2, [0.0, 0.0, 0.084240]),
+    ("T8", 3, [0.0, 0.0, 0.084240]),
+    ("Neck", 4, [0.0, 0.0, 0.120203]),
+    ("Head", 5, [0.000308, 0.0, 0.086550]),
+    ("R_Shoulder", 4, [0.0, -0.028213, 0.067322]),
+    ("R_UpperArm", 7, [0.0, -0.138243, 0.0]),
+    ("R_Forearm", 8, [0.0, -0.263697, 0.0]),
+    ("R_Hand", 9, [0.000090, -0.217663, 0.0]),
+    ("L_Shoulder", 4, [0.0, 0.028213, 0.067322]),
+    ("L_UpperArm", 11, [0.0, 0.138243, 0.0]),
+    ("L_Forearm", 12, [0.0, 0.263697, 0.0]),
+    ("L_Hand", 13, [0.000090, 0.217663, 0.0]),
+    ("R_UpperLeg", 0, [0.000110, -0.095115, 0.001080]),
+    ("R_LowerLeg", 15, [-0.000048, 0.0, -0.395876]),
+    ("R_Foot", 16, [0.000301, 0.0, -0.400350]),
+    ("R_Toe", 17, [0.150185, 0.0, -0.070518]),
+    ("L_UpperLeg", 0, [0.000110, 0.095115, 0.001080]),
+    ("L_LowerLeg", 19, [-0.000048, 0.0, -0.395876]),
+    ("L_Foot", 20, [0.000301, 0.0, -0.400350]),
+    ("L_Toe", 21, [0.150185, 0.0, -0.070518]),
 ];
 
 /// MVNX segment labels in the same order as [`XSENS23`].

@@ -4,6 +4,10 @@
 
 pub mod aria;
 pub mod bvh;
+pub mod gltf;
+pub mod mvnx;
+pub mod nymeria;
+pub mod xsens;
 
 use std::fs::File;
 use std::io::{BufReader, Read};
@@ -22,12 +26,47 @@ pub fn open_maybe_gz(path: &Path) -> Result<Box<dyn Read>> {
     }
 }
 
-/// Reads a ground-truth body file by extension: `.npz` (Nymeria xdata), `.bvh`, `.mvnx`.
+/// The body formats [`read_body`] knows, by file name.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BodyFormat {
+    /// `*.npz`: Nymeria `xdata.npz` ([`nymeria`]).
+    NymeriaNpz,
+    /// `*.bvh`, `*.bvh.gz` ([`bvh`], default options: centimetres, Y up).
+    Bvh,
+    /// `*.mvnx`, `*.mvnx.gz` ([`mvnx`]).
+    Mvnx,
+}
+
+impl BodyFormat {
+    /// The format of a file from its name (case-insensitive), `None` when unknown.
+    pub fn of(path: &Path) -> Option<Self> {
+        let name = path.file_name()?.to_string_lossy().to_ascii_lowercase();
+        if name.ends_with(".npz") {
+            return Some(BodyFormat::NymeriaNpz);
+        }
+        let name = name.strip_suffix(".gz").unwrap_or(&name);
+        if name.ends_with(".bvh") {
+            Some(BodyFormat::Bvh)
+        } else if name.ends_with(".mvnx") {
+            Some(BodyFormat::Mvnx)
+        } else {
+            None
+        }
+    }
+}
+
+/// Reads a ground-truth body file by extension: `.npz` (Nymeria xdata), `.bvh`/`.bvh.gz` (BVH with
+/// [`bvh::BvhOptions::default`]: cm, Y up), `.mvnx`/`.mvnx.gz` (Xsens MVNX).
 pub fn read_body(path: &Path) -> Result<crate::motion::Motion> {
-    Err(Error::data(
-        path,
-        crate::error::Location::Whole,
-        crate::error::ErrorKind::Missing,
-        "body readers are not built yet",
-    ))
+    match BodyFormat::of(path) {
+        Some(BodyFormat::NymeriaNpz) => nymeria::read_nymeria_motion(path),
+        Some(BodyFormat::Bvh) => bvh::read_bvh_motion(path, &bvh::BvhOptions::default()),
+        Some(BodyFormat::Mvnx) => mvnx::read_mvnx_motion(path),
+        None => Err(Error::data(
+            path,
+            crate::error::Location::Whole,
+            crate::error::ErrorKind::Syntax,
+            "unknown body format: expected .npz (Nymeria), .bvh, .bvh.gz, .mvnx or .mvnx.gz",
+        )),
+    }
 }
