@@ -173,13 +173,15 @@ fn finite(path: &Path, rec: &csv::StringRecord, v: f64, name: &str) -> Result<f3
     }
 }
 
-fn reader(path: &Path) -> Result<csv::Reader<Box<dyn Read>>> {
-    Ok(csv::ReaderBuilder::new().has_headers(true).flexible(false).from_reader(open_maybe_gz(path)?))
-}
-
 /// Reads `closed_loop_trajectory.csv` (or `.csv.gz`).
 pub fn read_trajectory(path: &Path) -> Result<Trajectory> {
-    let mut rdr = reader(path)?;
+    read_trajectory_from_reader(open_maybe_gz(path)?, path)
+}
+
+/// [`read_trajectory`] from any reader of CSV text (already decompressed); `path` only names the
+/// input in errors. For in-memory input (tests, fuzzing).
+pub fn read_trajectory_from_reader<R: Read>(input: R, path: &Path) -> Result<Trajectory> {
+    let mut rdr = csv::ReaderBuilder::new().has_headers(true).flexible(false).from_reader(input);
     let headers = rdr.headers().map_err(|e| csv_error(path, e))?.clone();
     let cols = Columns::new(path, &headers);
     let t_col = cols.require("tracking_timestamp_us")?;
@@ -256,7 +258,13 @@ pub fn read_trajectory(path: &Path) -> Result<Trajectory> {
 
 /// Reads `semidense_points.csv.gz` / `global_points.csv.gz` (all points, with uncertainties).
 pub fn read_points(path: &Path) -> Result<PointCloud> {
-    let mut rdr = reader(path)?;
+    read_points_from_reader(open_maybe_gz(path)?, path)
+}
+
+/// [`read_points`] from any reader of CSV text (already decompressed); `path` only names the input
+/// in errors.
+pub fn read_points_from_reader<R: Read>(input: R, path: &Path) -> Result<PointCloud> {
+    let mut rdr = csv::ReaderBuilder::new().has_headers(true).flexible(false).from_reader(input);
     let headers = rdr.headers().map_err(|e| csv_error(path, e))?.clone();
     let cols = Columns::new(path, &headers);
     let names = ["px_world", "py_world", "pz_world", "inv_dist_std", "dist_std"];
