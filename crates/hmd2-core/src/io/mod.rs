@@ -70,3 +70,34 @@ pub fn read_body(path: &Path) -> Result<crate::motion::Motion> {
         )),
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn body_format_by_name() {
+        let of = |s: &str| BodyFormat::of(Path::new(s));
+        assert_eq!(of("seq/body/xdata.npz"), Some(BodyFormat::NymeriaNpz));
+        assert_eq!(of("clip.BVH"), Some(BodyFormat::Bvh));
+        assert_eq!(of("clip.bvh.gz"), Some(BodyFormat::Bvh));
+        assert_eq!(of("take.mvnx"), Some(BodyFormat::Mvnx));
+        assert_eq!(of("take.mvnx.gz"), Some(BodyFormat::Mvnx));
+        assert_eq!(of("points.csv.gz"), None);
+        assert_eq!(of("x.npz.gz"), None);
+        let e = read_body(Path::new("motion.fbx")).unwrap_err();
+        assert_eq!(e.kind(), Some(crate::error::ErrorKind::Syntax));
+        assert!(e.to_string().contains("motion.fbx"));
+    }
+
+    #[test]
+    fn read_body_reads_bvh_gz() {
+        let p = Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../../../shared/data/bandai-namco/dataset-1/data/dataset-1_bow_active_001.bvh.gz");
+        if !p.is_file() {
+            return;
+        }
+        let m = read_body(&p).unwrap();
+        assert_eq!((m.joints(), m.frames(), m.fps), (22, 128, 30.0));
+    }
+}
