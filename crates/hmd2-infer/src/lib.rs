@@ -1,1 +1,12 @@
-//! hmd2-infer (not built yet).
+//! # hmd2-infer
+//!
+//! (placeholder; written below)
+
+pub mod error;
+pub mod npy;
+pub mod package;
+pub mod runtime;
+pub mod schedule;
+pub mod session;
+
+pub use error::{InferError, Result};
