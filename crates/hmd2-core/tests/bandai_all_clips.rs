@@ -106,5 +106,5 @@ fn every_bandai_namco_clip_parses() {
     assert_eq!(clips, EXPECTED_CLIPS);
     // DESIGN.md §4: 416,845 frames at 30 fps.
     assert_eq!(frames, 416_845);
-    assert!(deviation < 1e-3, "child translation channels differ from OFFSET by {deviation} cm");
+    assert!(deviation < 1e-4, "child translation channels differ from OFFSET by {deviation} cm");
 }
