@@ -48,6 +48,7 @@ class TrainConfig:
     cond_drop_image: float = 0.2
     velocity_loss: float = 1.0  # weight of the frame-to-frame rotation difference loss
     log_every: int = 50
+    val_every: int = 200
     ckpt_every: int = 500
     seed: int = 0
     threads: int = 1

@@ -118,11 +118,12 @@ def train(cfg: TrainConfig, pc_ae_dir=None):
         opt.step()
         step += 1
         if step % cfg.log_every == 0 or step == 1:
-            model.eval()
-            with torch.no_grad():
-                vidx = np.random.default_rng(1).choice(len(val_split), size=min(4 * cfg.batch, len(val_split)), replace=False)
-                vloss = float(loss_on(val_split, vidx, False))
-            rec = {"step": step, "loss": float(loss), "val_loss": vloss, "minutes": (time.time() - t_start) / 60}
+            rec = {"step": step, "loss": float(loss), "minutes": (time.time() - t_start) / 60}
+            if step % cfg.val_every == 0 or step == 1:
+                model.eval()
+                with torch.no_grad():
+                    vidx = np.random.default_rng(1).choice(len(val_split), size=min(2 * cfg.batch, len(val_split)), replace=False)
+                    rec["val_loss"] = float(loss_on(val_split, vidx, False))
             print(json.dumps(rec), flush=True)
             log.write(json.dumps(rec) + "\n")
             log.flush()

@@ -11,7 +11,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let q = m.rotation;
     println!("walking frames used: {} of {}", m.walking_frames, m.frames);
     println!("R_device_head columns (head axes in the device frame):");
-    for (name, v) in [("head +X (forward)", q * glam::Vec3::X), ("head +Y (left)", q * glam::Vec3::Y), ("head +Z (up)", q * glam::Vec3::Z)] {
+    for (name, v) in [
+        ("head +X (forward)", q * glam::Vec3::X),
+        ("head +Y (left)", q * glam::Vec3::Y),
+        ("head +Z (up)", q * glam::Vec3::Z),
+    ] {
         println!("  {name}: [{:.4}, {:.4}, {:.4}]", v.x, v.y, v.z);
     }
     println!("quaternion xyzw: {:?}", hmd2_core::rotation::quat_to_xyzw(q));

@@ -38,7 +38,14 @@ fn rotations() -> Value {
     let decode: Vec<Value> = (0..8)
         .map(|i| {
             let f = i as f32;
-            let r = [1.0 + 0.3 * f.sin(), 0.2 * f.cos(), -0.5 + 0.1 * f, 0.4 * f.sin(), 1.2 - 0.05 * f, 0.3 * (2.0 * f).cos()];
+            let r = [
+                1.0 + 0.3 * f.sin(),
+                0.2 * f.cos(),
+                -0.5 + 0.1 * f,
+                0.4 * f.sin(),
+                1.2 - 0.05 * f,
+                0.3 * (2.0 * f).cos(),
+            ];
             json!({"rot6d": r, "matrix_rows": mat_rows(mat3_from_rot6d(&r))})
         })
         .collect();
@@ -61,7 +68,9 @@ fn rotations() -> Value {
 }
 
 fn pose_case(skel: &Skeleton, f: usize) -> Vec<Quat> {
-    (0..skel.len()).map(|j| Quat::from_axis_angle(quat_case(j + 3 * f) * Vec3::X, 0.25 * ((j + f) as f32).sin())).collect()
+    (0..skel.len())
+        .map(|j| Quat::from_axis_angle(quat_case(j + 3 * f) * Vec3::X, 0.25 * ((j + f) as f32).sin()))
+        .collect()
 }
 
 fn kinematics() -> Result<Value> {
@@ -103,8 +112,11 @@ pub fn golden_head_trajectory(frames: usize) -> Vec<Iso3> {
         .map(|t| {
             let s = t as f32 / 60.0;
             let yaw = 2.3 + 0.4 * s;
-            let pos = Vec3::new(3.0 + 1.1 * s.cos() * s, -2.0 + 1.1 * s.sin() * s, 1.62 + 0.02 * (9.0 * s).sin() - 0.1 * s);
-            let r = Quat::from_rotation_z(yaw) * Quat::from_rotation_y(0.2 + 0.15 * (2.0 * s).sin()) * Quat::from_rotation_x(0.05 * (3.0 * s).cos());
+            let pos =
+                Vec3::new(3.0 + 1.1 * s.cos() * s, -2.0 + 1.1 * s.sin() * s, 1.62 + 0.02 * (9.0 * s).sin() - 0.1 * s);
+            let r = Quat::from_rotation_z(yaw)
+                * Quat::from_rotation_y(0.2 + 0.15 * (2.0 * s).sin())
+                * Quat::from_rotation_x(0.05 * (3.0 * s).cos());
             Iso3::new(r, pos)
         })
         .collect()

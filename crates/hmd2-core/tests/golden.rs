@@ -16,12 +16,10 @@ fn close(path: &str, a: &Value, b: &Value) -> Result<(), String> {
         (Value::Array(x), Value::Array(y)) if x.len() == y.len() => {
             x.iter().zip(y).enumerate().try_for_each(|(i, (x, y))| close(&format!("{path}[{i}]"), x, y))
         }
-        (Value::Object(x), Value::Object(y)) if x.len() == y.len() => {
-            x.iter().try_for_each(|(k, v)| match y.get(k) {
-                Some(w) => close(&format!("{path}.{k}"), v, w),
-                None => Err(format!("{path}.{k} missing")),
-            })
-        }
+        (Value::Object(x), Value::Object(y)) if x.len() == y.len() => x.iter().try_for_each(|(k, v)| match y.get(k) {
+            Some(w) => close(&format!("{path}.{k}"), v, w),
+            None => Err(format!("{path}.{k} missing")),
+        }),
         _ if a == b => Ok(()),
         _ => Err(format!("{path}: {a} != {b}")),
     }
