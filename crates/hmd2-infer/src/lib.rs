@@ -10,3 +10,7 @@ pub mod schedule;
 pub mod session;
 
 pub use error::{InferError, Result};
+pub mod engine;
+pub mod sampler;
+pub mod scene;
+pub mod tracker;
