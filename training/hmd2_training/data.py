@@ -60,8 +60,11 @@ def normalization_stats(split: Split, max_windows: int = 4000, seed: int = 0):
 def batch(split: Split, idx, stats, need_pc: bool):
     """Tensors for windows ``idx``: head (normalised), motion, valid, [pc (normalised)]."""
     idx = np.sort(np.asarray(idx))
+    head = np.asarray(split.head[idx])
+    if "head_mean" in stats:
+        head = (head - stats["head_mean"]) / stats["head_std"]
     out = {
-        "head": torch.from_numpy((np.asarray(split.head[idx]) - stats["head_mean"]) / stats["head_std"]),
+        "head": torch.from_numpy(head),
         "motion": torch.from_numpy(np.array(split.motion[idx])),
         "valid": torch.from_numpy(np.asarray(split.valid[idx]).astype(np.float32)),
     }

@@ -18,7 +18,7 @@ from torch import nn
 from . import diffusion as D
 from .config import DiffusionConfig, ModelConfig, TrainConfig
 from .data import Split
-from .model import Denoiser, HeadOnlyRegressor, PCAutoencoder, PCEncoder
+from .model import Denoiser, HeadOnlyRegressor, MotionAutoencoder, MotionEncoder, PCAutoencoder, PCEncoder
 
 PACKAGE_FORMAT_VERSION = 1
 OPSET = 17
@@ -92,9 +92,23 @@ def export(run, out, pc_ae_run=None, skeleton_json=None, name=None, seed=0):
         np.save(out / "golden" / f"{name_}.npy", np.ascontiguousarray(arr, dtype=np.float32))
         golden[name_] = f"golden/{name_}.npy"
 
-    head = torch.randn(1, T, mc.head_dim, generator=g) * torch.tensor(stats["head_std"]) + torch.tensor(stats["head_mean"])
-    save("head", head.numpy())
-    if cfg.kind == "regressor":
+    if cfg.kind == "motion_autoencoder":
+        ae = MotionAutoencoder(Fm, T)
+        ae.load_state_dict(torch.load(run / "model.pt"))
+        enc = MotionEncoder(ae).eval()
+        motion = torch.randn(2, T, Fm, generator=g) * 0.5
+        export_onnx(enc, (motion,), out / "motion_encoder.onnx", ["motion"], ["feature"], True)
+        graphs["motion_encoder"] = {"file": "motion_encoder.onnx", "inputs": io_spec(["motion"], [[-1, T, Fm]]),
+                                    "outputs": io_spec(["feature"], [[-1, ae.to_latent.out_features]])}
+        with torch.no_grad():
+            save("motion", motion.numpy()), save("motion_feature", enc(motion).numpy())
+        head = None
+    else:
+        head = torch.randn(1, T, mc.head_dim, generator=g) * torch.tensor(stats["head_std"]) + torch.tensor(stats["head_mean"])
+        save("head", head.numpy())
+    if cfg.kind == "motion_autoencoder":
+        pass
+    elif cfg.kind == "regressor":
         m = HeadOnlyRegressor(mc)
         m.load_state_dict(torch.load(run / "model.pt"))
         graph = RegressorGraph(m, stats).eval()
@@ -145,7 +159,7 @@ def export(run, out, pc_ae_run=None, skeleton_json=None, name=None, seed=0):
         "format": "hmd2-model-package",
         "format_version": PACKAGE_FORMAT_VERSION,
         "name": name or run.name,
-        "kind": "regressor" if cfg.kind == "regressor" else "diffusion",
+        "kind": {"regressor": "regressor", "motion_autoencoder": "motion_encoder"}.get(cfg.kind, "diffusion"),
         "fps": 60,
         "window": T,
         "feature_version": 1,
@@ -157,9 +171,9 @@ def export(run, out, pc_ae_run=None, skeleton_json=None, name=None, seed=0):
         "skeleton": skeleton,
         "normalization": {"where": "inside the graphs", **{k: v.tolist() for k, v in stats.items()}},
         "graphs": graphs,
-        "conditions": {"pc": bool(mc.pc_dim) and cfg.kind != "regressor", "image": bool(mc.image_dim)},
+        "conditions": {"pc": bool(mc.pc_dim) and cfg.kind == "diffusion", "image": bool(mc.image_dim)},
         "defaults": {"steps": cfg.diffusion.sample_steps, "eta": 0.0, "latency": 10},
-        "schedule": None if cfg.kind == "regressor" else {
+        "schedule": None if cfg.kind in ("regressor", "motion_autoencoder") else {
             "type": "cosine", "train_steps": cfg.diffusion.train_steps, "s": cfg.diffusion.cosine_s,
             "timesteps": "round(linspace(N-1, 0, S))",
             "alphas_cumprod": D.cosine_alphas_cumprod(cfg.diffusion.train_steps, cfg.diffusion.cosine_s).tolist()},

@@ -177,3 +177,48 @@ class HeadOnlyRegressor(nn.Module):
         for b in self.blocks:
             h = b(h)
         return self.out(self.norm(h))
+
+
+class MotionAutoencoder(nn.Module):
+    """The feature space of FID and Diversity (hmd2 eval): a window of local 6D rotations
+    [B, T, J·6] (root in the window's canonical frame) → 64-d, and back. Trained on the training
+    split only. Encoder: three strided 1-D convolutions over time, mean over time, linear."""
+
+    def __init__(self, motion_dim: int, window: int, latent: int = 64, hidden: int = 256):
+        super().__init__()
+        self.window = window
+        self.enc = nn.Sequential(
+            nn.Conv1d(motion_dim, hidden, 5, stride=2, padding=2), nn.ReLU(),
+            nn.Conv1d(hidden, hidden, 5, stride=2, padding=2), nn.ReLU(),
+            nn.Conv1d(hidden, hidden, 5, stride=2, padding=2), nn.ReLU(),
+        )
+        self.to_latent = nn.Linear(hidden, latent)
+        self.reduced = (window + 7) // 8
+        self.from_latent = nn.Linear(latent, hidden * self.reduced)
+        self.dec = nn.Sequential(
+            nn.ReLU(), nn.Conv1d(hidden, hidden, 5, padding=2), nn.ReLU(),
+            nn.Conv1d(hidden, motion_dim, 5, padding=2),
+        )
+        self.hidden = hidden
+
+    def encode(self, motion):
+        return self.to_latent(self.enc(motion.transpose(1, 2)).mean(dim=-1))
+
+    def decode(self, z):
+        h = self.from_latent(z).view(-1, self.hidden, self.reduced)
+        h = F.interpolate(h, size=self.window, mode="linear", align_corners=False)
+        return self.dec(h).transpose(1, 2)
+
+    def forward(self, motion):
+        return self.decode(self.encode(motion))
+
+
+class MotionEncoder(nn.Module):
+    """The exported encoder: motion [B, T, J·6] → feature [B, 64]."""
+
+    def __init__(self, ae: MotionAutoencoder):
+        super().__init__()
+        self.ae = ae
+
+    def forward(self, motion):
+        return self.ae.encode(motion)

@@ -16,7 +16,7 @@ import torch
 
 from .config import DiffusionConfig, ModelConfig, TrainConfig
 from .export import export
-from .model import Denoiser, HeadOnlyRegressor, PCAutoencoder
+from .model import Denoiser, HeadOnlyRegressor, MotionAutoencoder, PCAutoencoder
 
 GOLDEN = pathlib.Path(__file__).resolve().parents[2] / "tests" / "golden" / "kinematics.json"
 
@@ -37,6 +37,8 @@ def make(out, kind="diffusion", window=32, seed=0):
         stats = {"head_mean": rng.normal(0, 0.1, 18), "head_std": rng.uniform(0.5, 2.0, 18)}
         if kind == "regressor":
             m = HeadOnlyRegressor(mc)
+        elif kind == "motion_autoencoder":
+            m = MotionAutoencoder(mc.motion_dim, mc.window)
         else:
             m = Denoiser(mc)
             # adaLN-Zero starts as the identity; perturb so time and conditions matter in the golden pairs.
@@ -58,7 +60,7 @@ def make(out, kind="diffusion", window=32, seed=0):
 def main():
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--out", required=True)
-    p.add_argument("--kind", default="diffusion", choices=["diffusion", "diffusion_nopc", "regressor"])
+    p.add_argument("--kind", default="diffusion", choices=["diffusion", "diffusion_nopc", "regressor", "motion_autoencoder"])
     p.add_argument("--window", type=int, default=32)
     a = p.parse_args()
     make(a.out, a.kind, a.window)

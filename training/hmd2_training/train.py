@@ -6,6 +6,7 @@ span sessions.
     python -m hmd2_training.train --kind diffusion --data data/tensors --out runs/hmd2 --pc-ae runs/pc_ae
     python -m hmd2_training.train --kind diffusion_nopc --data data/tensors --out runs/hmd2_nopc
     python -m hmd2_training.train --kind regressor --data data/tensors --out runs/regressor
+    python -m hmd2_training.train --kind motion_autoencoder --data data/tensors --out runs/motion_ae
 """
 import argparse
 import dataclasses
@@ -20,7 +21,7 @@ import torch.nn.functional as F
 from . import diffusion as D
 from .config import DiffusionConfig, ModelConfig, TrainConfig
 from .data import Split, batch, normalization_stats
-from .model import Denoiser, HeadOnlyRegressor, PCAutoencoder
+from .model import Denoiser, HeadOnlyRegressor, MotionAutoencoder, PCAutoencoder
 
 
 def build_model(cfg: TrainConfig):
@@ -28,6 +29,8 @@ def build_model(cfg: TrainConfig):
         return PCAutoencoder(cfg.model.pc_dim or 128)
     if cfg.kind == "regressor":
         return HeadOnlyRegressor(cfg.model)
+    if cfg.kind == "motion_autoencoder":
+        return MotionAutoencoder(cfg.model.motion_dim, cfg.model.window)
     return Denoiser(cfg.model)
 
 
@@ -67,7 +70,7 @@ def train(cfg: TrainConfig, pc_ae_dir=None):
     train_split, val_split = Split(cfg.data, "train"), Split(cfg.data, "val")
     cfg.model.window = train_split.window
     cfg.model.n_joints = len(train_split.skeleton["names"])
-    if cfg.kind in ("diffusion_nopc", "regressor"):
+    if cfg.kind in ("diffusion_nopc", "regressor", "motion_autoencoder"):
         cfg.model.pc_dim = 0
     need_pc = cfg.kind == "diffusion"
     if need_pc:
@@ -85,7 +88,7 @@ def train(cfg: TrainConfig, pc_ae_dir=None):
         model.load_state_dict(st["model"]), opt.load_state_dict(st["opt"])
         step, elapsed = st["step"], st["elapsed"]
         print(f"resumed at step {step}")
-    stats = normalization_stats(train_split) if cfg.kind != "pc_autoencoder" else {}
+    stats = normalization_stats(train_split) if cfg.kind not in ("pc_autoencoder", "motion_autoencoder") else {}
     alphas = torch.tensor(D.cosine_alphas_cumprod(cfg.diffusion.train_steps, cfg.diffusion.cosine_s), dtype=torch.float32)
     rng = np.random.default_rng(cfg.seed + step)
     log = open(out / "log.jsonl", "a")
@@ -98,6 +101,8 @@ def train(cfg: TrainConfig, pc_ae_dir=None):
             return F.mse_loss(model(v), v) / 0.01  # in units of (0.1 m)²
         b = batch(split, idx, stats, need_pc)
         B, T = b["motion"].shape[:2]
+        if cfg.kind == "motion_autoencoder":
+            return motion_loss(model(b["motion"]), b["motion"], b["valid"], 0.0)
         if cfg.kind == "regressor":
             return motion_loss(model(b["head"]), b["motion"], b["valid"], cfg.velocity_loss, l1=True)
         t = torch.from_numpy(rng.integers(0, cfg.diffusion.train_steps, size=B))
@@ -118,7 +123,7 @@ def train(cfg: TrainConfig, pc_ae_dir=None):
         opt.step()
         step += 1
         if step % cfg.log_every == 0 or step == 1:
-            rec = {"step": step, "loss": float(loss), "minutes": (time.time() - t_start) / 60}
+            rec = {"step": step, "loss": float(loss.detach()), "minutes": (time.time() - t_start) / 60}
             if step % cfg.val_every == 0 or step == 1:
                 model.eval()
                 with torch.no_grad():
@@ -144,7 +149,7 @@ def save(model, opt, step, elapsed, cfg, stats, out: pathlib.Path):
 
 def main():
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--kind", required=True, choices=["pc_autoencoder", "diffusion", "diffusion_nopc", "regressor"])
+    p.add_argument("--kind", required=True, choices=["pc_autoencoder", "motion_autoencoder", "diffusion", "diffusion_nopc", "regressor"])
     p.add_argument("--data", required=True)
     p.add_argument("--out", required=True)
     p.add_argument("--pc-ae", help="run folder of the PC autoencoder (for --kind diffusion)")

@@ -11,7 +11,7 @@ from hmd2_training import diffusion as D
 from hmd2_training.tiny import make
 
 
-@pytest.fixture(scope="module", params=["diffusion", "regressor"])
+@pytest.fixture(scope="module", params=["diffusion", "regressor", "motion_autoencoder"])
 def package(tmp_path_factory, request):
     out = tmp_path_factory.mktemp(request.param)
     make(out, request.param, window=16)
@@ -42,6 +42,11 @@ def test_manifest_is_complete(package):
 def test_graph_matches_pytorch_golden_for_batches(package):
     out, m = package
     tol = m["golden"]["tolerance"]
+    if m["kind"] == "motion_encoder":
+        s = session(package, "motion_encoder")
+        y = s.run(None, {"motion": golden(package, "motion")})[0]
+        np.testing.assert_allclose(y, golden(package, "motion_feature"), atol=tol)
+        return
     if m["kind"] == "regressor":
         s = session(package, "regressor")
         y = s.run(None, {"head": golden(package, "head")})[0]
