@@ -12,30 +12,38 @@ const MARGIN_M: f32 = 0.002;
 ///
 /// Each point inside the cube updates only the voxel whose 0.2 m cell holds it: voxel centres are
 /// 0.2 m apart, so along every axis a point is ≥ 0.1 m from every other voxel's centre — at or
-/// beyond the truncation. The columns scanned are those the rotated cube's footprint touches, and
-/// in each only the run of points between the cube's bottom and top.
+/// beyond the truncation. The columns scanned are those the rotated cube's footprint touches: per
+/// row of columns (fixed ix) the non-empty ones are consecutive in memory, found by two hash
+/// lookups, and scanned as one run, except that long columns crossing the cube's top or bottom
+/// are cut to the cube's height by binary search.
 pub(crate) fn grid_frame(index: &SceneIndex, cube: &RelCube, out: &mut VoxelGrid) {
     #[cfg(target_arch = "x86_64")]
     {
-        if std::is_x86_feature_detected!("fma") {
-            // SAFETY: the CPU supports FMA, the only feature the function enables.
-            unsafe { grid_frame_fma(index, cube, out) };
+        if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
+            // SAFETY: the CPU supports the features the function enables.
+            unsafe { grid_frame_avx2(index, cube, out) };
             return;
         }
     }
     grid_frame_impl(index, cube, out)
 }
 
-/// The same code compiled with hardware FMA (otherwise `mul_add` is a libm call).
+/// The same code compiled for AVX2 + FMA (otherwise `mul_add` is a libm call and the point loop
+/// is scalar).
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "fma")]
-unsafe fn grid_frame_fma(index: &SceneIndex, cube: &RelCube, out: &mut VoxelGrid) {
+#[target_feature(enable = "avx2,fma")]
+unsafe fn grid_frame_avx2(index: &SceneIndex, cube: &RelCube, out: &mut VoxelGrid) {
     grid_frame_impl(index, cube, out)
 }
 
+/// Columns longer than this that cross the cube's top or bottom are cut by binary search;
+/// shorter ones are scanned whole (the inclusion test rejects the extra points).
+const CUT_COLUMNS_LONGER_THAN: u32 = 16;
+
 #[inline(always)]
 fn grid_frame_impl(index: &SceneIndex, cube: &RelCube, out: &mut VoxelGrid) {
-    let mut best = [f32::INFINITY; VOXELS_PER_FRAME];
+    // One extra slot: points outside the cube write there (keeps the scatter branch-free).
+    let mut best = [f32::INFINITY; VOXELS_PER_FRAME + 1];
     if !index.is_empty() {
         let [cx, cy, cz] = cube.centre;
         let (c, s) = (cube.cos, cube.sin);
@@ -45,30 +53,36 @@ fn grid_frame_impl(index: &SceneIndex, cube: &RelCube, out: &mut VoxelGrid) {
         let half_x = h * (c.abs() + s.abs());
         let zlo = cz - h - MARGIN_M;
         let zhi = cz + h + MARGIN_M;
-        let points = &index.points[..];
         for ix in cell_of(cx - half_x - MARGIN_M)..=cell_of(cx + half_x + MARGIN_M) {
             let x0 = ix as f32 / INV_CELL - MARGIN_M;
-            let x1 = (ix + 1) as f32 / INV_CELL + MARGIN_M;
+            let x1 = (ix as f32 + 1.0) / INV_CELL + MARGIN_M;
             let Some((ylo, yhi)) = band_y_range(&corners, x0, x1) else { continue };
-            for iy in cell_of(ylo - MARGIN_M)..=cell_of(yhi + MARGIN_M) {
-                let Some((start, count)) = index.column(ix, iy) else { continue };
-                let run = &points[start..start + count];
-                let a = run.partition_point(|p| p[2] < zlo);
-                let b = a + run[a..].partition_point(|p| p[2] <= zhi);
-                for p in &run[a..b] {
-                    let (q, inside) = yaw_coords(cube, p);
-                    if inside {
-                        let i = axis_voxel(q[0]);
-                        let j = axis_voxel(q[1]);
-                        let k = axis_voxel(q[2]);
-                        let v = voxel_index(i, j, k);
-                        let d2 = dist2_to_voxel(&q, i, j, k);
-                        if d2 < best[v] {
-                            best[v] = d2;
-                        }
+            let (iy0, iy1) = (cell_of(ylo - MARGIN_M), cell_of(yhi + MARGIN_M));
+            let Some((first, iy_first)) = (iy0..=iy1).find_map(|iy| index.column_ordinal(ix, iy).map(|o| (o, iy)))
+            else {
+                continue;
+            };
+            let last = (iy_first..=iy1).rev().find_map(|iy| index.column_ordinal(ix, iy)).unwrap_or(first);
+            // Merge consecutive columns into runs of points; cut the long ones that cross z.
+            let mut run = (0usize, 0usize);
+            for col in &index.columns[first..=last] {
+                let (a, b) = (col.start as usize, (col.start + col.count) as usize);
+                let whole = col.count <= CUT_COLUMNS_LONGER_THAN || (col.z_min >= zlo && col.z_max <= zhi);
+                if whole && col.z_max >= zlo && col.z_min <= zhi {
+                    if run.1 == a {
+                        run.1 = b;
+                    } else {
+                        scan(index, run, cube, &mut best);
+                        run = (a, b);
                     }
+                } else if !whole && col.z_max >= zlo && col.z_min <= zhi {
+                    let zs = &index.zs[a..b];
+                    let lo = a + zs.partition_point(|&z| z < zlo);
+                    let hi = a + zs.partition_point(|&z| z <= zhi);
+                    scan(index, (lo, hi), cube, &mut best);
                 }
             }
+            scan(index, run, cube, &mut best);
         }
     }
     for (o, b) in out.iter_mut().zip(best.iter()) {
@@ -76,10 +90,54 @@ fn grid_frame_impl(index: &SceneIndex, cube: &RelCube, out: &mut VoxelGrid) {
     }
 }
 
-/// The voxel along one axis whose 0.2 m slab holds yaw-frame coordinate `q ∈ [−1, 1]`.
+/// Points `range` of the index: each inside point lowers its voxel's squared distance.
+///
+/// Vectorisable first half (yaw-frame coordinates, voxel, squared distance — the recipe of
+/// [`crate::cube`]: the offsets `(2n − 9)/10` are exactly [`crate::VOXEL_OFFSETS_M`]), then a
+/// scalar scatter of the minima.
 #[inline(always)]
-fn axis_voxel(q: f32) -> usize {
-    (((q + CUBE_HALF_EXTENT_M) * 5.0) as usize).min(GRID_DIM - 1)
+fn scan(index: &SceneIndex, range: (usize, usize), cube: &RelCube, best: &mut [f32; VOXELS_PER_FRAME + 1]) {
+    const BLOCK: usize = 64;
+    let (xs, ys, zs) = (&index.xs[range.0..range.1], &index.ys[range.0..range.1], &index.zs[range.0..range.1]);
+    let [cx, cy, cz] = cube.centre;
+    let (c, s) = (cube.cos, cube.sin);
+    let mut voxel = [0u32; BLOCK];
+    let mut d2 = [0f32; BLOCK];
+    for ((xb, yb), zb) in xs.chunks(BLOCK).zip(ys.chunks(BLOCK)).zip(zs.chunks(BLOCK)) {
+        let m = xb.len().min(yb.len()).min(zb.len());
+        for t in 0..m {
+            let dx = xb[t] - cx;
+            let dy = yb[t] - cy;
+            let dz = zb[t] - cz;
+            let u = c.mul_add(dx, s * dy);
+            let w = c.mul_add(dy, -(s * dx));
+            let inside =
+                (u.abs() <= CUBE_HALF_EXTENT_M) & (w.abs() <= CUBE_HALF_EXTENT_M) & (dz.abs() <= CUBE_HALF_EXTENT_M);
+            let (i, j, k) = (axis_voxel(u), axis_voxel(w), axis_voxel(dz));
+            let ex = u - (2 * i - 9) as f32 / 10.0;
+            let ey = w - (2 * j - 9) as f32 / 10.0;
+            let ez = dz - (2 * k - 9) as f32 / 10.0;
+            d2[t] = ex.mul_add(ex, ey.mul_add(ey, ez * ez));
+            voxel[t] = if inside { ((i * 10 + j) * 10 + k) as u32 } else { VOXELS_PER_FRAME as u32 };
+        }
+        for t in 0..m {
+            let v = voxel[t] as usize;
+            if d2[t] < best[v] {
+                best[v] = d2[t];
+            }
+        }
+    }
+}
+
+/// The voxel along one axis whose 0.2 m slab holds yaw-frame coordinate `q` (clamped to 0..=9,
+/// so it is a valid index for any finite `q`; only inside points use it).
+#[inline(always)]
+#[allow(clippy::manual_clamp)] // max/min map NaN to 0; clamp would pass it on to the conversion
+fn axis_voxel(q: f32) -> i32 {
+    let t = ((q + CUBE_HALF_EXTENT_M) * 5.0).max(0.0).min(9.0);
+    // SAFETY: t is in [0, 9] whatever q is (max/min also map NaN to 0), so the conversion is an
+    // exact truncation. A saturating `as` costs several instructions per lane here.
+    unsafe { t.to_int_unchecked::<i32>() }
 }
 
 /// The y-range of a convex polygon inside the band `x0 ≤ x ≤ x1`, `None` when they do not meet.
@@ -146,5 +204,40 @@ mod tests {
         assert_eq!(axis_voxel(1.0), 9);
         assert_eq!(axis_voxel(-0.85), 0);
         assert_eq!(axis_voxel(0.05), 5);
+        assert_eq!(axis_voxel(-7.0), 0);
+        assert_eq!(axis_voxel(30.0), 9);
+    }
+
+    #[test]
+    fn portable_path_equals_the_dispatched_one_and_brute_force() {
+        // The non-AVX2 build of the same code (what CPUs without AVX2/FMA run).
+        let pts = crate::synthetic::uniform_box(3000, glam::Vec3::ZERO, glam::Vec3::new(1.8, 1.8, 1.2), 4);
+        let index = SceneIndex::new(&pts).unwrap();
+        for f in 0..6 {
+            let yaw = f as f32 * 1.1;
+            let head =
+                hmd2_core::Iso3::new(glam::Quat::from_rotation_z(yaw), glam::Vec3::new(0.1 * f as f32, 0.0, 1.0));
+            let cube = index.rel_cube(&head, f).unwrap();
+            let (mut a, mut b, mut c) = ([0.0; 1000], [0.0; 1000], [0.0; 1000]);
+            grid_frame_impl(&index, &cube, &mut a);
+            grid_frame(&index, &cube, &mut b);
+            brute_frame(&index.points, &cube, &mut c);
+            for n in 0..1000 {
+                assert!(
+                    (a[n] - b[n]).abs() <= 1e-6 && (a[n] - c[n]).abs() <= 1e-6,
+                    "{f} {n}: {} {} {}",
+                    a[n],
+                    b[n],
+                    c[n]
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn offsets_formula_is_the_table() {
+        for n in 0..10i32 {
+            assert_eq!((2 * n - 9) as f32 / 10.0, crate::VOXEL_OFFSETS_M[n as usize]);
+        }
     }
 }

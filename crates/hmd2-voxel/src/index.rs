@@ -42,14 +42,32 @@ pub(crate) fn cell_of(x: f32) -> i32 {
     (x * INV_CELL).floor() as i32
 }
 
+/// One non-empty column in sorted order (the CPU walks these sequentially along a row).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Column {
+    pub start: u32,
+    pub count: u32,
+    /// Lowest and highest z of its points (m, scene frame).
+    pub z_min: f32,
+    pub z_max: f32,
+}
+
 /// A scene's points, indexed for per-frame voxelization. Build once per scene.
 #[derive(Debug, Clone)]
 pub struct SceneIndex {
     origin: Vec3,
-    /// Scene-frame points `[x, y, z, 0]`, sorted by column then z.
+    /// Scene-frame points `[x, y, z, 0]`, sorted by column then z (GPU layout).
     pub(crate) points: Vec<[f32; 4]>,
+    /// The same points as separate coordinate arrays (the CPU path's vector loads).
+    pub(crate) xs: Vec<f32>,
+    pub(crate) ys: Vec<f32>,
+    pub(crate) zs: Vec<f32>,
     /// Hash slots `[ix as u32, iy as u32, start, count]`; `count == 0` marks an empty slot.
     pub(crate) table: Vec<[u32; 4]>,
+    /// For each slot, the ordinal of its column in [`Self::columns`] (CPU only).
+    pub(crate) slot_column: Vec<u32>,
+    /// The non-empty columns in the order of `points` (by ix, then iy).
+    pub(crate) columns: Vec<Column>,
     pub(crate) mask: u32,
     /// The longest probe sequence any stored column needs (1 = found in its home slot).
     pub(crate) max_probe: u32,
@@ -102,13 +120,27 @@ impl SceneIndex {
         }
         let points: Vec<[f32; 4]> = keyed.into_iter().map(|k| k.2).collect();
         let max_column_len = runs.iter().map(|r| r.3 as usize).max().unwrap_or(0);
+        let columns: Vec<Column> = runs
+            .iter()
+            .map(|&(_, _, start, count)| Column {
+                start,
+                count,
+                z_min: points[start as usize][2],
+                z_max: points[(start + count - 1) as usize][2],
+            })
+            .collect();
 
         let mut size = (2 * runs.len()).next_power_of_two().max(16);
         loop {
-            if let Some((table, max_probe)) = build_table(&runs, size) {
+            if let Some((table, slot_column, max_probe)) = build_table(&runs, size) {
                 return Ok(Self {
                     origin,
+                    xs: points.iter().map(|p| p[0]).collect(),
+                    ys: points.iter().map(|p| p[1]).collect(),
+                    zs: points.iter().map(|p| p[2]).collect(),
                     points,
+                    slot_column,
+                    columns,
                     mask: (size - 1) as u32,
                     table,
                     max_probe,
@@ -149,23 +181,28 @@ impl SceneIndex {
         self.points.iter().map(|p| Vec3::new(p[0], p[1], p[2]) + self.origin)
     }
 
-    /// The `(start, count)` run of column `(ix, iy)` in [`Self::points`], if non-empty.
+    /// The ordinal (in [`Self::columns`]) of column `(ix, iy)`, if non-empty.
     #[inline(always)]
-    pub(crate) fn column(&self, ix: i32, iy: i32) -> Option<(usize, usize)> {
+    pub(crate) fn column_ordinal(&self, ix: i32, iy: i32) -> Option<usize> {
         let key = [ix as u32, iy as u32];
         let mut slot = column_hash(ix, iy) & self.mask;
         for _ in 0..self.max_probe {
-            // SAFETY-free indexing: `slot` is masked to the table size.
             let s = self.table[slot as usize];
             if s[3] == 0 {
                 return None;
             }
             if s[0] == key[0] && s[1] == key[1] {
-                return Some((s[2] as usize, s[3] as usize));
+                return Some(self.slot_column[slot as usize] as usize);
             }
             slot = (slot + 1) & self.mask;
         }
         None
+    }
+
+    /// The `(start, count)` run of column `(ix, iy)` in [`Self::points`], if non-empty.
+    #[cfg(test)]
+    pub(crate) fn column(&self, ix: i32, iy: i32) -> Option<(usize, usize)> {
+        self.column_ordinal(ix, iy).map(|o| (self.columns[o].start as usize, self.columns[o].count as usize))
     }
 
     pub(crate) fn rel_cube(&self, T_world_head: &hmd2_core::Iso3, frame: usize) -> Result<RelCube, VoxelError> {
@@ -270,12 +307,15 @@ fn auto_origin(points_world: &[Vec3]) -> Result<Vec3, VoxelError> {
     Ok(mid.round().as_vec3())
 }
 
-/// Linear-probing table of `size` slots (a power of two); `None` if a key would probe too far.
-fn build_table(runs: &[(i32, i32, u32, u32)], size: usize) -> Option<(Vec<[u32; 4]>, u32)> {
+/// Linear-probing table of `size` slots (a power of two) and each slot's column ordinal; `None`
+/// if a key would probe too far.
+#[allow(clippy::type_complexity)]
+fn build_table(runs: &[(i32, i32, u32, u32)], size: usize) -> Option<(Vec<[u32; 4]>, Vec<u32>, u32)> {
     let mask = (size - 1) as u32;
     let mut table = vec![EMPTY; size];
+    let mut slot_column = vec![u32::MAX; size];
     let mut max_probe = 1;
-    for &(ix, iy, start, count) in runs {
+    for (ordinal, &(ix, iy, start, count)) in runs.iter().enumerate() {
         let mut slot = column_hash(ix, iy) & mask;
         let mut probe = 1;
         while table[slot as usize][3] != 0 {
@@ -286,9 +326,10 @@ fn build_table(runs: &[(i32, i32, u32, u32)], size: usize) -> Option<(Vec<[u32; 
             }
         }
         table[slot as usize] = [ix as u32, iy as u32, start, count];
+        slot_column[slot as usize] = ordinal as u32;
         max_probe = max_probe.max(probe);
     }
-    Some((table, max_probe))
+    Some((table, slot_column, max_probe))
 }
 
 #[cfg(test)]

@@ -22,7 +22,7 @@ pub struct Rng(u64);
 
 impl Rng {
     pub fn new(seed: u64) -> Self {
-        Self(seed ^ 0x5eed_0f_b0d1_e5)
+        Self(seed ^ 0x5eed_0fb0_d1e5)
     }
 
     pub fn next_u64(&mut self) -> u64 {
