@@ -76,6 +76,26 @@ def export_onnx(module, args, path, input_names, output_names, dynamic_batch):
                       opset_version=OPSET, dynamic_axes=axes, dynamo=False)
 
 
+def quantize_int8(src, dst):
+    """ONNX Runtime dynamic quantisation (int8 weights, DynamicQuantizeMatMul; DESIGN.md §7).
+    Returns False when onnxruntime's quantisation tools are not installed."""
+    try:
+        from onnxruntime.quantization import QuantType, quantize_dynamic
+    except ImportError:
+        return False
+    quantize_dynamic(str(src), str(dst), weight_type=QuantType.QInt8)
+    return True
+
+
+def int8_relative_rms(path, feeds, reference):
+    """Relative RMS error of the int8 graph's output against the fp32 PyTorch reference."""
+    import onnxruntime as ort
+    so = ort.SessionOptions()
+    so.intra_op_num_threads = 1
+    y = ort.InferenceSession(str(path), so).run(None, feeds)[0]
+    return float(np.sqrt(np.mean((y - reference) ** 2)) / max(np.sqrt(np.mean(reference ** 2)), 1e-12))
+
+
 def export(run, out, pc_ae_run=None, skeleton_json=None, name=None, seed=0):
     run, out = pathlib.Path(run), pathlib.Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -87,6 +107,8 @@ def export(run, out, pc_ae_run=None, skeleton_json=None, name=None, seed=0):
     skeleton = json.loads(pathlib.Path(skeleton_json).read_text()) if skeleton_json else None
     graphs = {}
     golden = {}
+    torch_files = {}
+    int8_accuracy = {}
 
     def save(name_, arr):
         np.save(out / "golden" / f"{name_}.npy", np.ascontiguousarray(arr, dtype=np.float32))
@@ -145,8 +167,19 @@ def export(run, out, pc_ae_run=None, skeleton_json=None, name=None, seed=0):
             save("pc", pc.numpy()), save("pc_keep", keep.numpy())
         export_onnx(graph, tuple(args), out / "denoiser.onnx", names, ["x0"], True)
         graphs["denoiser"] = {"file": "denoiser.onnx", "inputs": io_spec(names, shapes), "outputs": io_spec(["x0"], [[-1, T, Fm]])}
+        # The PyTorch weights too, so the engine's bench can run the same model in PyTorch eager.
+        torch.save(graph.state_dict(), out / "torch_denoiser.pt")
+        torch_files["denoiser"] = "torch_denoiser.pt"
+        if mc.pc_dim:
+            torch.save(enc.state_dict(), out / "torch_pc_encoder.pt")
+            torch_files["pc_encoder"] = "torch_pc_encoder.pt"
         with torch.no_grad():
             save("x0", graph(*args).numpy())
+        if quantize_int8(out / "denoiser.onnx", out / "denoiser_int8.onnx"):
+            graphs["denoiser_int8"] = {**graphs["denoiser"], "file": "denoiser_int8.onnx"}
+            feeds = {n: a.numpy() for n, a in zip(names, args)}
+            with torch.no_grad():
+                int8_accuracy["x0_relative_rms"] = int8_relative_rms(out / "denoiser_int8.onnx", feeds, graph(*args).numpy())
             # A whole seeded DDIM run (η = 0) from fixed noise, for the engine's sampler.
             alphas = D.cosine_alphas_cumprod(cfg.diffusion.train_steps, cfg.diffusion.cosine_s)
             noise = torch.randn(1, T, Fm, generator=g)
@@ -180,6 +213,11 @@ def export(run, out, pc_ae_run=None, skeleton_json=None, name=None, seed=0):
         "golden": {"files": golden, "tolerance": 1e-4, "ddim": {"steps": cfg.diffusion.sample_steps, "eta": 0.0}},
         "training": {"config": cfg.to_dict()},
     }
+    if torch_files:
+        manifest["torch"] = {**torch_files, "config": "training.config.model"}
+    if int8_accuracy:
+        manifest["int8"] = {"method": "onnxruntime.quantization.quantize_dynamic(QInt8)",
+                            "vs_fp32_golden": int8_accuracy}
     (out / "manifest.json").write_text(json.dumps(manifest, indent=1))
     return manifest
 
