@@ -105,3 +105,20 @@ fn regressor_matches_pytorch() {
     let err = max_abs_diff(&out, &golden(&p, "regressor_motion"));
     assert!(err < tol(&p), "max |Δ| = {err}");
 }
+
+#[test]
+fn int8_denoiser_is_close_to_fp32() {
+    let p = ModelPackage::open(&data("tiny-diffusion")).unwrap();
+    assert!(p.has_int8(), "the tiny package ships denoiser_int8.onnx");
+    let mut d = DenoiserSession::new(&p, "denoiser_int8", 1, &SessionConfig::default()).unwrap();
+    d.set_conditions_batched(&golden(&p, "head"), Some(&golden(&p, "pc")), &golden(&p, "pc_keep")).unwrap();
+    let x_t = golden(&p, "x_t");
+    let mut x0 = vec![0.0; x_t.len()];
+    d.step(&x_t, golden(&p, "t")[0], &mut x0).unwrap();
+    let want = golden(&p, "x0");
+    let num: f32 = x0.iter().zip(&want).map(|(a, b)| (a - b).powi(2)).sum();
+    let den: f32 = want.iter().map(|b| b * b).sum();
+    let rel = (num / den).sqrt();
+    eprintln!("int8 vs fp32 golden: relative RMS {rel}");
+    assert!(rel < 0.05, "relative RMS {rel}");
+}

@@ -15,7 +15,7 @@ fn edited(edit: impl FnOnce(&mut serde_json::Value)) -> (tempfile::TempDir, std:
     let d = tempfile::tempdir().unwrap();
     let dir = d.path().join("pkg");
     std::fs::create_dir_all(dir.join("golden")).unwrap();
-    for f in ["denoiser.onnx", "pc_encoder.onnx"] {
+    for f in ["denoiser.onnx", "denoiser_int8.onnx", "pc_encoder.onnx"] {
         std::fs::copy(src.join(f), dir.join(f)).unwrap();
     }
     let mut m: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(src.join("manifest.json")).unwrap()).unwrap();
@@ -53,19 +53,27 @@ fn mismatches_are_refused_with_the_reason() {
         (Box::new(|m| m["graphs"]["denoiser"]["file"] = "nope.onnx".into()), "nope.onnx is missing"),
         (Box::new(|m| m["graphs"]["denoiser"]["inputs"][2]["name"] = "head_features".into()), "no input `head`"),
         (Box::new(|m| m["schedule"]["alphas_cumprod"][5] = 0.99999.into()), "strictly decreasing"),
-        (Box::new(|m| m["defaults"]["precision"] = "int8".into()), "precision `int8`"),
+        (
+            Box::new(|m| {
+                m["graphs"].as_object_mut().unwrap().remove("denoiser_int8");
+                m["defaults"]["precision"] = "int8".into();
+            }),
+            "precision `int8`",
+        ),
         (
             // Manifest and graphs disagree on T: only the session check can see it.
             Box::new(|m| {
                 m["window"] = 33.into();
-                for g in ["x_t", "head", "pc"] {
-                    for i in m["graphs"]["denoiser"]["inputs"].as_array_mut().unwrap() {
-                        if i["name"] == g {
-                            i["shape"][1] = 33.into();
+                for graph in ["denoiser", "denoiser_int8"] {
+                    for g in ["x_t", "head", "pc"] {
+                        for i in m["graphs"][graph]["inputs"].as_array_mut().unwrap() {
+                            if i["name"] == g {
+                                i["shape"][1] = 33.into();
+                            }
                         }
                     }
+                    m["graphs"][graph]["outputs"][0]["shape"][1] = 33.into();
                 }
-                m["graphs"]["denoiser"]["outputs"][0]["shape"][1] = 33.into();
             }),
             "in the graph, the manifest says",
         ),
@@ -79,11 +87,15 @@ fn mismatches_are_refused_with_the_reason() {
 
 #[test]
 fn missing_int8_graph_is_an_error_and_missing_manifest_says_what_a_package_is() {
-    let p = tiny();
-    if !p.has_int8() {
-        let e = Engine::new(p, &EngineOptions { precision: Precision::Int8, ..Default::default() }).unwrap_err();
-        assert!(e.to_string().contains("denoiser_int8"), "{e}");
-    }
+    let (_d, dir) = edited(|m| {
+        m["graphs"].as_object_mut().unwrap().remove("denoiser_int8");
+    });
+    let p = ModelPackage::open(&dir).unwrap();
+    let e = Engine::new(p, &EngineOptions { precision: Precision::Int8, ..Default::default() }).unwrap_err();
+    assert!(e.to_string().contains("denoiser_int8"), "{e}");
+    // With the graph, int8 runs.
+    let e = Engine::new(tiny(), &EngineOptions { precision: Precision::Int8, ..Default::default() }).unwrap();
+    assert_eq!(e.graph(), "denoiser_int8");
     let d = tempfile::tempdir().unwrap();
     let e = ModelPackage::open(d.path()).unwrap_err();
     assert!(matches!(e, InferError::Package { .. }) && e.to_string().contains("manifest.json"), "{e}");
