@@ -121,10 +121,9 @@ fn scan(index: &SceneIndex, range: (usize, usize), cube: &RelCube, best: &mut [f
             voxel[t] = if inside { ((i * 10 + j) * 10 + k) as u32 } else { VOXELS_PER_FRAME as u32 };
         }
         for t in 0..m {
-            let v = voxel[t] as usize;
-            if d2[t] < best[v] {
-                best[v] = d2[t];
-            }
+            // Branch-free (a select, always stored): which voxel improves is unpredictable.
+            let b = &mut best[voxel[t] as usize];
+            *b = if d2[t] < *b { d2[t] } else { *b };
         }
     }
 }

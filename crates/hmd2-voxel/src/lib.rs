@@ -57,6 +57,7 @@ pub use gpu::{GpuContext, GpuVoxelizer};
 pub use index::SceneIndex;
 
 pub use glam;
+pub use wgpu;
 
 /// Voxels along each axis of the cube.
 pub const GRID_DIM: usize = 10;
