@@ -2,8 +2,11 @@
 
 use clap::{Parser, Subcommand};
 
+mod bench;
 mod dataset;
+mod demo;
 mod golden;
+mod infer;
 mod inspect;
 mod voxelize;
 
@@ -25,8 +28,12 @@ enum Command {
     Dataset(dataset::DatasetArgs),
     /// Compute the environment feature (10×10×10 distance grids) of every 60 Hz frame of a sequence.
     Voxelize(voxelize::VoxelizeArgs),
-    /// Run the shipped model on the shipped sample (needs a model package).
-    Demo,
+    /// Reconstruct the body of a whole recording with a model package (.glb, .bvh or .npz).
+    Infer(infer::InferArgs),
+    /// Run the shipped model on the shipped sample and write a .glb plus a short summary.
+    Demo(demo::DemoArgs),
+    /// Engine latency/throughput (streaming h=10, offline h=180) and PyTorch eager side by side.
+    Bench(bench::BenchArgs),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -36,12 +43,8 @@ fn main() -> anyhow::Result<()> {
         Command::Golden(a) => golden::run(a),
         Command::Dataset(a) => dataset::run(a),
         Command::Voxelize(a) => voxelize::run(a),
-        Command::Demo => {
-            println!(
-                "hmd2 demo: no model package is shipped yet (models/ is empty); it lands with the inference issue."
-            );
-            println!("Meanwhile: hmd2 inspect ../shared/data/aria-mps-sample");
-            Ok(())
-        }
+        Command::Infer(a) => infer::run(a),
+        Command::Demo(a) => demo::run(a),
+        Command::Bench(a) => bench::run(a),
     }
 }

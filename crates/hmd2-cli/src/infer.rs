@@ -1,0 +1,434 @@
+//! `hmd2 infer`: the body of a whole recording with a model package (offline sampler).
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{bail, Context, Result};
+use clap::Args;
+use hmd2_core::glam::Vec3;
+use hmd2_core::io::aria::ConfidenceFilter;
+use hmd2_core::{Iso3, Motion, Sequence};
+use hmd2_infer::package::{subject_offsets, ModelPackage, Precision};
+use hmd2_infer::sampler::{sample_sequence, OfflineInput, OfflineOptions, OfflineOutput, DEFAULT_OFFLINE_LATENCY};
+use hmd2_infer::{Engine, EngineOptions};
+use npyz::WriterBuilder;
+
+#[derive(Args, Debug, Clone)]
+pub struct InferArgs {
+    /// A Nymeria sequence folder, a bare Aria MPS folder, or a folder written by `hmd2 dataset`.
+    #[arg(long)]
+    pub sequence: PathBuf,
+    /// Model package folder (default: the shipped default in models/, see `hmd2 demo`).
+    #[arg(long)]
+    pub model: Option<PathBuf>,
+    /// Latency h in frames (the paper's offline default is 180; clamped to 3T/4 when h > T).
+    #[arg(long, default_value_t = DEFAULT_OFFLINE_LATENCY)]
+    pub latency: usize,
+    /// DDIM steps (default: the package's).
+    #[arg(long)]
+    pub steps: Option<usize>,
+    /// DDIM η (default: the package's, usually 0).
+    #[arg(long)]
+    pub eta: Option<f64>,
+    /// Number of samples K (diversity); sample k>0 of FILE.glb goes to FILE_sample<k>.glb.
+    #[arg(long, default_value_t = 1)]
+    pub samples: usize,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Denoiser precision: auto (the package's default), fp32 or int8.
+    #[arg(long, default_value = "auto")]
+    pub precision: String,
+    /// Precomputed image embeddings, `.npy` [N, D] at 30 or 60 Hz from the trajectory's start.
+    #[arg(long)]
+    pub image_embeddings: Option<PathBuf>,
+    /// Rate of the image embeddings (default: inferred from their count, 30 or 60).
+    #[arg(long)]
+    pub image_fps: Option<f64>,
+    /// Subject bone offsets (JSON: {"offsets": {"<joint>": [x,y,z]}, "scale": s}); default: the package's.
+    #[arg(long)]
+    pub calibration: Option<PathBuf>,
+    /// Ignore the scene points (use the learned null PC feature).
+    #[arg(long)]
+    pub no_pc: bool,
+    /// Output file: .glb, .bvh or .npz.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// No progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// The output formats.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Format {
+    Glb,
+    Bvh,
+    Npz,
+}
+
+fn format_of(p: &Path) -> Result<Format> {
+    match p.extension().and_then(|e| e.to_str()).map(|e| e.to_ascii_lowercase()).as_deref() {
+        Some("glb") => Ok(Format::Glb),
+        Some("bvh") => Ok(Format::Bvh),
+        Some("npz") => Ok(Format::Npz),
+        _ => bail!("--out {}: the extension must be .glb, .bvh or .npz", p.display()),
+    }
+}
+
+/// Folders above the current directory and the executable, nearest first.
+fn search_roots() -> Vec<PathBuf> {
+    let mut v = Vec::new();
+    if let Ok(c) = std::env::current_dir() {
+        v.extend(c.ancestors().map(Path::to_path_buf));
+    }
+    if let Some(d) = std::env::current_exe().ok().and_then(|e| e.parent().map(Path::to_path_buf)) {
+        v.extend(d.ancestors().map(Path::to_path_buf));
+    }
+    v
+}
+
+/// The hmd2 checkout (a folder with `crates/hmd2-infer`), if we run inside one.
+pub(crate) fn repo_root() -> Option<PathBuf> {
+    search_roots().into_iter().find(|d| d.join("crates/hmd2-infer").is_dir() && d.join("Cargo.toml").is_file())
+}
+
+/// The tiny random package used when no trained model is shipped.
+pub(crate) fn tiny_package() -> Option<PathBuf> {
+    repo_root().map(|r| r.join("crates/hmd2-infer/tests/data/tiny-diffusion")).filter(|p| p.is_dir())
+}
+
+/// The shipped default model: `models/DEFAULT` names a folder of models/; otherwise the only
+/// package (a folder with manifest.json) in models/. `Ok(None)` when models/ holds none.
+pub(crate) fn default_model() -> Result<Option<PathBuf>> {
+    let Some(models) = search_roots().into_iter().map(|d| d.join("models")).find(|d| d.is_dir()) else {
+        return Ok(None);
+    };
+    if let Ok(name) = std::fs::read_to_string(models.join("DEFAULT")) {
+        let p = models.join(name.trim());
+        if !p.join("manifest.json").is_file() {
+            bail!("{} names `{}`, which is not a model package", models.join("DEFAULT").display(), name.trim());
+        }
+        return Ok(Some(p));
+    }
+    let mut pkgs: Vec<PathBuf> = std::fs::read_dir(&models)
+        .with_context(|| format!("reading {}", models.display()))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.join("manifest.json").is_file())
+        .collect();
+    pkgs.sort();
+    match pkgs.len() {
+        0 => Ok(None),
+        1 => Ok(pkgs.pop()),
+        _ => bail!(
+            "{} holds several packages ({}); write the default's folder name into models/DEFAULT or pass --model",
+            models.display(),
+            pkgs.iter().filter_map(|p| p.file_name()).map(|n| n.to_string_lossy().into_owned()).collect::<Vec<_>>().join(", ")
+        ),
+    }
+}
+
+/// The package to use: `--model`, else the shipped default; `allow_tiny` falls back to the tiny
+/// random package (with a loud note) when models/ has none. Returns (path, is_untrained_fallback).
+pub(crate) fn resolve_model(model: Option<&Path>, allow_tiny: bool) -> Result<(PathBuf, bool)> {
+    if let Some(m) = model {
+        return Ok((m.to_path_buf(), false));
+    }
+    if let Some(m) = default_model()? {
+        return Ok((m, false));
+    }
+    if allow_tiny {
+        if let Some(t) = tiny_package() {
+            return Ok((t, true));
+        }
+    }
+    bail!(
+        "no model package: models/ has none yet; pass --model DIR (for testing the pipeline: \
+         --model crates/hmd2-infer/tests/data/tiny-diffusion, an UNTRAINED random package)"
+    )
+}
+
+pub(crate) const UNTRAINED_NOTE: &str = "NOTE: no trained model in models/ — using crates/hmd2-infer/tests/data/tiny-diffusion, an UNTRAINED RANDOM package. \
+The motion it writes is noise-shaped and says nothing about the method; it only exercises the pipeline.";
+
+/// What `run_offline` returns.
+pub(crate) struct Inferred {
+    pub output: OfflineOutput,
+    pub package: ModelPackage,
+    pub frames: usize,
+    pub wall_s: f64,
+    pub points: usize,
+    pub steps: usize,
+    pub graph: &'static str,
+}
+
+/// Loads the sequence and runs the offline sampler.
+pub(crate) fn run_offline(a: &InferArgs, model: &Path) -> Result<Inferred> {
+    let t_start = Instant::now();
+    let package = ModelPackage::open(model)?;
+    let seq = Sequence::load(&a.sequence).with_context(|| format!("loading {}", a.sequence.display()))?;
+    #[allow(non_snake_case)]
+    let (times, T_world_head) = seq.T_world_head_at(hmd2_core::ENGINE_FPS)?;
+    let n = T_world_head.len();
+    let points: Vec<Vec3> = if a.no_pc {
+        Vec::new()
+    } else {
+        seq.points.as_ref().map(|p| p.filtered(ConfidenceFilter::default())).unwrap_or_default()
+    };
+    let offsets = subject_offsets(&package.skeleton, a.calibration.as_deref())?;
+    let image = match &a.image_embeddings {
+        Some(p) => Some(load_image_embeddings(p, a.image_fps, &times)?),
+        None => None,
+    };
+    if image.is_some() && package.image_dim() == 0 {
+        eprintln!("warning: the package has no image condition; --image-embeddings is ignored");
+    }
+    let precision: Precision = a.precision.parse()?;
+    let options = EngineOptions {
+        precision,
+        steps: a.steps,
+        eta: a.eta,
+        samples: a.samples,
+        use_pc: !a.no_pc,
+        ..Default::default()
+    };
+    let mut engine = Engine::new(package.clone(), &options)?;
+    let bar = if a.quiet {
+        indicatif::ProgressBar::hidden()
+    } else {
+        let b = indicatif::ProgressBar::new(n as u64);
+        b.set_style(
+            indicatif::ProgressStyle::with_template("{spinner} {msg} [{bar:40}] {pos}/{len} frames ({per_sec}, eta {eta})")
+                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+                .progress_chars("=> "),
+        );
+        b.set_message("sampling");
+        b
+    };
+    let input = OfflineInput {
+        T_world_head: &T_world_head,
+        points: (!points.is_empty()).then_some(points.as_slice()),
+        image: image.as_ref().map(|(v, d)| (v.as_slice(), *d)),
+        offsets: Some(&offsets),
+    };
+    let output = sample_sequence(&mut engine, &input, &OfflineOptions { latency: a.latency, seed: a.seed }, |done, _| {
+        bar.set_position(done as u64)
+    })?;
+    bar.finish_and_clear();
+    Ok(Inferred {
+        output,
+        frames: n,
+        wall_s: t_start.elapsed().as_secs_f64(),
+        points: points.len(),
+        steps: engine.steps(),
+        graph: engine.graph(),
+        package,
+    })
+}
+
+/// Reads `[N, D]` embeddings at 30 or 60 Hz and resamples them (linearly) to the 60 Hz `times`.
+fn load_image_embeddings(path: &Path, fps: Option<f64>, times: &[f64]) -> Result<(Vec<f32>, usize)> {
+    let (shape, data) = hmd2_infer::npy::read_npy_f32(path)?;
+    let [rows, d] = shape[..] else { bail!("{}: expected a 2-D array [N, D], got shape {shape:?}", path.display()) };
+    let (rows, d) = (rows as usize, d as usize);
+    if rows == 0 || d == 0 {
+        bail!("{}: empty embeddings", path.display());
+    }
+    let duration = times.last().copied().unwrap_or(0.0);
+    let fps = match fps {
+        Some(f) if f > 0.0 => f,
+        Some(f) => bail!("--image-fps {f} must be positive"),
+        None => {
+            let expect = |f: f64| (duration * f).round() as i64 + 1;
+            if (rows as i64 - expect(60.0)).abs() <= 2 {
+                60.0
+            } else if (rows as i64 - expect(30.0)).abs() <= 2 {
+                30.0
+            } else {
+                bail!(
+                    "{}: {rows} embeddings fit neither 30 nor 60 Hz over {duration:.2} s; pass --image-fps",
+                    path.display()
+                )
+            }
+        }
+    };
+    let mut out = Vec::with_capacity(times.len() * d);
+    for &t in times {
+        let x = (t * fps).clamp(0.0, (rows - 1) as f64);
+        let i = x.floor() as usize;
+        let j = (i + 1).min(rows - 1);
+        let a = (x - i as f64) as f32;
+        for c in 0..d {
+            out.push(data[i * d + c] * (1.0 - a) + data[j * d + c] * a);
+        }
+    }
+    Ok((out, d))
+}
+
+/// Where sample k is written.
+pub(crate) fn sample_path(out: &Path, k: usize) -> PathBuf {
+    if k == 0 {
+        return out.to_path_buf();
+    }
+    let stem = out.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+    let ext = out.extension().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+    out.with_file_name(format!("{stem}_sample{k}.{ext}"))
+}
+
+/// Writes the motions in the format of `out`'s extension; returns the files written.
+pub(crate) fn write_motions(out: &Path, motions: &[Motion], meta: serde_json::Value) -> Result<Vec<PathBuf>> {
+    let format = format_of(out)?;
+    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    let mut written = Vec::new();
+    match format {
+        Format::Glb | Format::Bvh => {
+            for (k, m) in motions.iter().enumerate() {
+                let p = sample_path(out, k);
+                if format == Format::Glb {
+                    hmd2_core::io::gltf::write_glb(&p, m, &hmd2_core::io::gltf::GltfOptions::default())?;
+                } else {
+                    hmd2_core::io::bvh::write_bvh(&p, m, &hmd2_core::io::bvh::BvhWriteOptions::default())?;
+                }
+                written.push(p);
+            }
+        }
+        Format::Npz => {
+            write_npz(out, motions)?;
+            written.push(out.to_path_buf());
+            let side = out.with_extension("json");
+            let m0 = &motions[0];
+            let mut meta = meta;
+            meta["joint_names"] = m0.skeleton.joints.iter().map(|j| j.name.clone()).collect::<Vec<_>>().into();
+            meta["skeleton"] = m0.skeleton.name.clone().into();
+            meta["arrays"] = serde_json::json!({
+                "global_positions": "[K, N, J, 3] m, Z-up world",
+                "global_rotations_xyzw": "[K, N, J, 4] joint orientation in the world, quaternion x,y,z,w",
+                "local_rotations_xyzw": "[K, N, J, 4] local rotations (root: world orientation)",
+                "root_translation": "[K, N, 3] m (root joint position minus its offset)",
+                "parents": "[J] (-1 for the root)", "offsets": "[J, 3] m, bone vectors in the parent frame",
+                "times_s": "[N] s from the first trajectory sample", "fps": "[1]"
+            });
+            std::fs::write(&side, serde_json::to_string_pretty(&meta)?).with_context(|| side.display().to_string())?;
+            written.push(side);
+        }
+    }
+    Ok(written)
+}
+
+fn write_npz(path: &Path, motions: &[Motion]) -> Result<()> {
+    let k = motions.len() as u64;
+    let m0 = &motions[0];
+    let (n, j) = (m0.frames() as u64, m0.joints() as u64);
+    let mut pos = Vec::with_capacity((k * n * j * 3) as usize);
+    let mut grot = Vec::with_capacity((k * n * j * 4) as usize);
+    let mut lrot = Vec::with_capacity((k * n * j * 4) as usize);
+    let mut root = Vec::with_capacity((k * n * 3) as usize);
+    for m in motions {
+        let g: Vec<Iso3> = m.global_transforms();
+        for x in &g {
+            pos.extend_from_slice(&x.translation.to_array());
+            grot.extend_from_slice(&x.rotation.to_array());
+        }
+        for q in &m.local_rotations {
+            lrot.extend_from_slice(&q.to_array());
+        }
+        for t in &m.root_translations {
+            root.extend_from_slice(&t.to_array());
+        }
+    }
+    let parents: Vec<i64> = m0.skeleton.joints.iter().map(|x| x.parent.map_or(-1, |p| p as i64)).collect();
+    let offsets: Vec<f32> = m0.offsets.iter().flat_map(|o| o.to_array()).collect();
+    let times: Vec<f64> = (0..n).map(|i| i as f64 / m0.fps).collect();
+    let mut npz = npyz::npz::NpzWriter::create(path).with_context(|| format!("creating {}", path.display()))?;
+    let mut f32s = |name: &str, shape: &[u64], v: &[f32]| -> Result<()> {
+        let mut w = npz.array(name, Default::default())?.default_dtype().shape(shape).begin_nd()?;
+        w.extend(v.iter().copied())?;
+        w.finish()?;
+        Ok(())
+    };
+    f32s("global_positions", &[k, n, j, 3], &pos)?;
+    f32s("global_rotations_xyzw", &[k, n, j, 4], &grot)?;
+    f32s("local_rotations_xyzw", &[k, n, j, 4], &lrot)?;
+    f32s("root_translation", &[k, n, 3], &root)?;
+    f32s("offsets", &[j, 3], &offsets)?;
+    let mut w = npz.array("parents", Default::default())?.default_dtype().shape(&[j]).begin_nd()?;
+    w.extend(parents.iter().copied())?;
+    w.finish()?;
+    let mut w = npz.array("times_s", Default::default())?.default_dtype().shape(&[n]).begin_nd()?;
+    w.extend(times.iter().copied())?;
+    w.finish()?;
+    let mut w = npz.array("fps", Default::default())?.default_dtype().shape(&[1]).begin_nd()?;
+    w.extend([m0.fps])?;
+    w.finish()?;
+    Ok(())
+}
+
+pub(crate) fn summary_json(a: &InferArgs, r: &Inferred, model: &Path, untrained: bool) -> serde_json::Value {
+    let t = &r.output.timings;
+    serde_json::json!({
+        "sequence": a.sequence.display().to_string(),
+        "model": model.display().to_string(),
+        "model_name": r.package.manifest.name,
+        "untrained_random_package": untrained,
+        "frames": r.frames,
+        "duration_s": r.frames.saturating_sub(1) as f64 / hmd2_core::ENGINE_FPS,
+        "fps": hmd2_core::ENGINE_FPS,
+        "samples": a.samples,
+        "seed": a.seed,
+        "latency_requested": a.latency,
+        "latency": r.output.latency,
+        "window": r.package.window(),
+        "steps": r.steps,
+        "denoiser_graph": r.graph,
+        "scene_points": r.points,
+        "used_pc": r.output.used_pc,
+        "windows": t.windows,
+        "wall_s": r.wall_s,
+        "seconds": {
+            "voxels": t.voxels.as_secs_f64(), "pc_encoder": t.pc_encoder.as_secs_f64(),
+            "denoiser": t.denoiser.as_secs_f64(), "scheduler": t.scheduler.as_secs_f64(), "fk": t.fk.as_secs_f64()
+        },
+    })
+}
+
+pub fn run(a: &InferArgs) -> Result<()> {
+    format_of(&a.out)?;
+    let (model, untrained) = resolve_model(a.model.as_deref(), false)?;
+    if untrained {
+        eprintln!("{UNTRAINED_NOTE}");
+    }
+    let r = run_offline(a, &model)?;
+    let meta = summary_json(a, &r, &model, untrained);
+    let files = write_motions(&a.out, &r.output.motions, meta)?;
+    let t = &r.output.timings;
+    println!(
+        "{}: {} frames ({:.1} s) with {} (T={}, h={}, S={}, {}, K={}, {} points{}) in {:.2} s — {:.0} frames/s",
+        a.sequence.display(),
+        r.frames,
+        r.frames as f64 / 60.0,
+        r.package.manifest.name,
+        r.package.window(),
+        r.output.latency,
+        r.steps,
+        r.graph,
+        a.samples,
+        r.points,
+        if r.output.used_pc { "" } else { ", no PC condition" },
+        r.wall_s,
+        r.frames as f64 * a.samples as f64 / r.wall_s.max(1e-9)
+    );
+    println!(
+        "  windows {} | voxels {:.2} s | PC encoder {:.2} s | denoiser {:.2} s | DDIM {:.2} s | FK+stitch {:.2} s",
+        t.windows,
+        t.voxels.as_secs_f64(),
+        t.pc_encoder.as_secs_f64(),
+        t.denoiser.as_secs_f64(),
+        t.scheduler.as_secs_f64(),
+        t.fk.as_secs_f64()
+    );
+    for f in files {
+        println!("  wrote {}", f.display());
+    }
+    Ok(())
+}
