@@ -18,7 +18,10 @@ class PCAutoencoder(nn.Module):
     """Voxel grid [B, 10, 10, 10] (metres, in [0, 0.1]) → 128-d feature, and back.
 
     Encoder: 4 conv layers 3×3×3 with 16/32/64/128 channels and ReLU, then an average pool.
-    Decoder: transposed convolutions mirroring it. Inputs are scaled by 1/0.1 to [0, 1].
+    Decoder: transposed convolutions mirroring it. The network sees *closeness*
+    `(0.1 − d) / 0.1` ∈ [0, 1] — 0 for the ~94 % of voxels with no point within 0.1 m — which
+    a ReLU network fits far better than the raw distances (a sigmoid decoder on raw distances
+    stalled at the constant-grid baseline in our first run).
     """
 
     def __init__(self, latent: int = 128):
@@ -37,12 +40,18 @@ class PCAutoencoder(nn.Module):
             nn.ConvTranspose3d(16, 1, 3, padding=1),                            # → 10³
         )
 
+    @staticmethod
+    def closeness(voxels):
+        return (0.1 - voxels) / 0.1
+
     def encode(self, voxels):
-        x = (voxels / 0.1).unsqueeze(1)
-        return self.encoder(x).flatten(1)
+        return self.encoder(self.closeness(voxels).unsqueeze(1)).flatten(1)
+
+    def decode_closeness(self, z):
+        return self.decoder(z[:, :, None, None, None]).squeeze(1)
 
     def decode(self, z):
-        return torch.sigmoid(self.decoder(z[:, :, None, None, None])).squeeze(1) * 0.1
+        return 0.1 - 0.1 * self.decode_closeness(z).clamp(0.0, 1.0)
 
     def forward(self, voxels):
         return self.decode(self.encode(voxels))

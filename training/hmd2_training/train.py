@@ -98,7 +98,8 @@ def train(cfg: TrainConfig, pc_ae_dir=None):
         if cfg.kind == "pc_autoencoder":
             rows = rng.integers(0, split.voxels_u8.shape[0], size=len(idx))
             v = split.voxels(np.sort(rows))
-            return F.mse_loss(model(v), v) / 0.01  # in units of (0.1 m)²
+            # MSE of closeness (0.1 − d)/0.1, i.e. of distances in units of 0.1 m.
+            return F.mse_loss(model.decode_closeness(model.encode(v)), model.closeness(v))
         b = batch(split, idx, stats, need_pc)
         B, T = b["motion"].shape[:2]
         if cfg.kind == "motion_autoencoder":

@@ -26,7 +26,28 @@ def test_pc_autoencoder_shapes_and_range():
     assert z.shape == (4, 128)
     with torch.no_grad():
         r = ae(v)
-    assert r.shape == v.shape and float(r.min()) >= 0 and float(r.max()) <= 0.1
+    assert r.shape == v.shape and float(r.min()) >= 0 and float(r.max()) <= 0.1 + 1e-6
+
+
+def test_pc_autoencoder_learns_floor_heights():
+    # Grids holding one horizontal plane of points at different heights (like a floor).
+    torch.manual_seed(0)
+    k = torch.arange(10).float()
+    grids = []
+    for h in torch.linspace(1.5, 7.5, 12):
+        d = ((k - h).abs() * 0.2).clamp(max=0.1)           # distance from each voxel layer to the plane
+        grids.append(d.view(1, 1, 10).expand(10, 10, 10))
+    v = torch.stack(grids)
+    ae = PCAutoencoder()
+    opt = torch.optim.Adam(ae.parameters(), lr=1e-3)
+    loss0 = None
+    for _ in range(150):
+        loss = torch.nn.functional.mse_loss(ae.decode_closeness(ae.encode(v)), ae.closeness(v))
+        loss0 = loss0 if loss0 is not None else float(loss)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    assert float(loss) < 0.3 * loss0
 
 
 def test_denoiser_shapes_and_pc_dropout_uses_null_feature():
