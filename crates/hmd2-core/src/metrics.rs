@@ -138,6 +138,62 @@ pub fn foot_sliding_cm_s(
     Ok(mean(&speeds))
 }
 
+/// Fréchet distance between two feature sets (rows of `dim` values):
+/// `‖μ₁ − μ₂‖² + Tr(Σ₁ + Σ₂ − 2 (Σ₁ Σ₂)^{1/2})`, with `Tr((Σ₁Σ₂)^{1/2})` computed as the sum of
+/// square roots of the eigenvalues of the symmetric `Σ₁^{1/2} Σ₂ Σ₁^{1/2}` (negative round-off
+/// clamped to 0). Covariances use the unbiased estimator (n − 1).
+pub fn frechet_distance(a: &[f32], b: &[f32], dim: usize) -> Result<f64> {
+    use nalgebra::{DMatrix, DVector};
+    let stats = |x: &[f32]| -> Result<(DVector<f64>, DMatrix<f64>)> {
+        if dim == 0 || x.len() % dim != 0 || x.len() / dim < 2 {
+            return Err(Error::invalid("FID", ErrorKind::Shape, format!("{} values is not ≥ 2 rows of {dim}", x.len())));
+        }
+        let n = x.len() / dim;
+        let m = DMatrix::from_row_slice(n, dim, &x.iter().map(|&v| v as f64).collect::<Vec<_>>());
+        let mu = m.row_mean().transpose();
+        let mut c = m.clone();
+        for mut row in c.row_iter_mut() {
+            row -= mu.transpose();
+        }
+        Ok((mu, (c.transpose() * c) / (n as f64 - 1.0)))
+    };
+    let (m1, s1) = stats(a)?;
+    let (m2, s2) = stats(b)?;
+    let e1 = s1.clone().symmetric_eigen();
+    let sqrt1 = &e1.eigenvectors
+        * DMatrix::from_diagonal(&e1.eigenvalues.map(|v| v.max(0.0).sqrt()))
+        * e1.eigenvectors.transpose();
+    let mid = &sqrt1 * &s2 * &sqrt1;
+    let mid = (&mid + mid.transpose()) * 0.5;
+    let tr_sqrt: f64 = mid.symmetric_eigen().eigenvalues.iter().map(|v| v.max(0.0).sqrt()).sum();
+    Ok((m1 - m2).norm_squared() + s1.trace() + s2.trace() - 2.0 * tr_sqrt)
+}
+
+/// Diversity: the mean L2 distance between `pairs` pairs of distinct rows drawn with a fixed
+/// linear-congruential sequence from `seed` (EDGE / Bailando style; deterministic).
+pub fn diversity(features: &[f32], dim: usize, pairs: usize, seed: u64) -> Result<f64> {
+    if dim == 0 || features.len() % dim != 0 || features.len() / dim < 2 {
+        return Err(Error::invalid("diversity", ErrorKind::Shape, format!("{} values is not ≥ 2 rows of {dim}", features.len())));
+    }
+    let n = features.len() / dim;
+    let mut state = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+    let mut next = || {
+        state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        (state >> 33) as usize % n
+    };
+    let mut total = 0.0;
+    for _ in 0..pairs.max(1) {
+        let i = next();
+        let mut j = next();
+        if j == i {
+            j = (i + 1) % n;
+        }
+        let d: f64 = (0..dim).map(|k| (features[i * dim + k] - features[j * dim + k]) as f64).map(|x| x * x).sum();
+        total += d.sqrt();
+    }
+    Ok(total / pairs.max(1) as f64)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -162,6 +218,27 @@ mod tests {
         // Two sequences: p95 of [0..=100] is 95, of [10] is 10 → mean 52.5.
         let a: Vec<f32> = (0..=100).map(|x| x as f32).collect();
         assert!((top5_cm(&[a, vec![10.0]]) - 52.5).abs() < 1e-4);
+    }
+
+    #[test]
+    fn fid_of_identical_sets_is_zero_and_of_shifted_sets_is_the_shift() {
+        let a: Vec<f32> = (0..200).map(|i| ((i * 37 % 101) as f32 * 0.1).sin()).collect();
+        assert!(frechet_distance(&a, &a, 4).unwrap().abs() < 1e-9);
+        // Shifting every row by (1, 0, 0, 0) keeps the covariance: FID = 1.
+        let b: Vec<f32> = a.iter().enumerate().map(|(i, v)| if i % 4 == 0 { v + 1.0 } else { *v }).collect();
+        assert!((frechet_distance(&a, &b, 4).unwrap() - 1.0).abs() < 1e-6);
+        // 1-D: N(0, σ²) vs N(0, (2σ)²) gives (σ − 2σ)² = σ².
+        let x: Vec<f32> = (0..1000).map(|i| if i % 2 == 0 { 1.0 } else { -1.0 }).collect();
+        let y: Vec<f32> = x.iter().map(|v| 2.0 * v).collect();
+        let s2 = 1000.0 / 999.0;
+        assert!((frechet_distance(&x, &y, 1).unwrap() - s2).abs() < 1e-9);
+    }
+
+    #[test]
+    fn diversity_of_two_points_is_their_distance() {
+        let f = [0.0, 0.0, 3.0, 4.0];
+        assert!((diversity(&f, 2, 10, 1).unwrap() - 5.0).abs() < 1e-12);
+        assert!(diversity(&[1.0, 2.0], 2, 10, 1).is_err());
     }
 
     #[test]
