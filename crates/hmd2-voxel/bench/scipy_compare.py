@@ -8,14 +8,18 @@ For each scene it runs `cargo run --release --example bench_frames` (which times
 and exports the scene points, the per-frame cubes — centre and heading, computed by hmd2-core's
 heading definition — and the Rust values), then times SciPy on exactly those inputs:
 
-* **exact** (the equivalent computation): one `cKDTree` over all scene points, built once; per
-  frame the 1000 voxel centres `c + R_yaw · o` are queried with `distance_upper_bound=0.1` for
-  the k nearest; neighbours outside the cube (yaw frame, |coordinate| > 1 m) are dropped; when
-  all k found are outside, the query is repeated with 2k for those voxels until it is exact.
-  Its values are compared with the Rust values (max |diff| is printed; ≤ 1e-6 expected).
-* **naive** (k = 1, no cube filter): what a quick script does; faster, but not the definition
-  (it lets points outside the cube count). Timed for reference, with its number of differing
-  voxels.
+* **cKDTree** (the reference): one `cKDTree` over all scene points, built once; per frame the
+  1000 voxel centres `c + R_yaw · o` are queried for the nearest point with
+  `distance_upper_bound=0.1`, and the distances clipped at 0.1. That is what a Python user
+  writes, and it is exact: the outermost voxel centres are 0.1 m inside the cube's faces, so a
+  point outside the cube is more than 0.1 m from every centre — it can never beat the truncation.
+* **cKDTree + cube filter** (the definition, literally): the same tree queried for the k = 4
+  nearest, neighbours outside the cube (yaw frame, |coordinate| > 1 m) dropped, and the query
+  repeated with 2k for voxels whose k neighbours were all outside. Slower; timed and compared
+  to show the two agree.
+
+Both are compared with the Rust values (max |diff| printed; ≤ 1e-6 expected: SciPy computes in
+f64 from the same f32 inputs).
 
 Per-frame timings are single-threaded (`workers=1`) medians over all frames, best of `--reps`
 passes; batch timings query all frames at once with `workers=-1` (all cores), like the Rust
@@ -91,6 +95,13 @@ def naive_frame(tree, cube, workers=1):
     return np.minimum(d, 0.1)
 
 
+def naive_batch(tree, cubes):
+    """All frames' centres in one query on all cores."""
+    q = np.concatenate([centres_of(c) for c in cubes])
+    d, _ = tree.query(q, k=1, distance_upper_bound=0.1, workers=-1)
+    return np.minimum(d, 0.1).reshape(len(cubes), 1000)
+
+
 def exact_batch(tree, points, cubes, k=4):
     """All frames in one query (workers=-1), then the same cube filter, vectorised."""
     f = len(cubes)
@@ -141,40 +152,41 @@ def main():
         tree = cKDTree(points)
         build_ms = (time.perf_counter() - t) * 1e3
 
-        exact = np.stack([exact_frame(tree, points, c) for c in cubes])
-        diff = float(np.abs(exact - ours).max())
         naive = np.stack([naive_frame(tree, c) for c in cubes])
-        naive_wrong = int((np.abs(naive - ours) > 1e-6).sum())
-
-        exact_us = time_per_frame(lambda c: exact_frame(tree, points, c), cubes, args.reps)
+        exact = np.stack([exact_frame(tree, points, c) for c in cubes])
         naive_us = time_per_frame(lambda c: naive_frame(tree, c), cubes, args.reps)
+        exact_us = time_per_frame(lambda c: exact_frame(tree, points, c), cubes, args.reps)
         t = time.perf_counter()
-        batch = exact_batch(tree, points, cubes)
-        batch_fps = len(cubes) / (time.perf_counter() - t)
-        batch_diff = float(np.abs(batch - ours).max())
+        nb = naive_batch(tree, cubes)
+        naive_batch_fps = len(cubes) / (time.perf_counter() - t)
+        t = time.perf_counter()
+        eb = exact_batch(tree, points, cubes)
+        exact_batch_fps = len(cubes) / (time.perf_counter() - t)
 
         row = dict(
             scene=scene, points=len(points), frames=len(cubes),
             rust_frame_us=rust["cpu_frame_us_median"], rust_batch_fps=rust["cpu_batch_fps"],
             rust_index_ms=rust["index_build_ms"], scipy_tree_ms=build_ms,
-            scipy_exact_frame_us=exact_us, scipy_naive_frame_us=naive_us, scipy_exact_batch_fps=batch_fps,
-            max_abs_diff=diff, batch_max_abs_diff=batch_diff, naive_differing_voxels=naive_wrong,
+            scipy_frame_us=naive_us, scipy_filtered_frame_us=exact_us,
+            scipy_batch_fps=naive_batch_fps, scipy_filtered_batch_fps=exact_batch_fps,
+            max_abs_diff=float(max(np.abs(x - ours).max() for x in (naive, exact, nb, eb))),
+            filtered_vs_plain=float(np.abs(exact - naive).max()),
         )
         rows.append(row)
         print(json.dumps(row), flush=True)
 
     print()
-    print(f"{'scene':<18} {'points':>8} {'Rust µs/frame':>13} {'SciPy µs/frame':>14} {'ratio':>7} "
-          f"{'naive µs':>9} {'Rust frames/s':>13} {'SciPy frames/s':>14} {'ratio':>7} {'max|diff|':>10}")
+    print(f"{'scene':<18} {'points':>8} | {'Rust µs/frame':>13} {'cKDTree µs':>10} {'ratio':>6} {'+filter µs':>10} | "
+          f"{'Rust frames/s':>13} {'cKDTree f/s':>11} {'ratio':>6} | {'max|diff|':>9}")
     for r in rows:
-        print(f"{r['scene']:<18} {r['points']:>8} {r['rust_frame_us']:>13.1f} {r['scipy_exact_frame_us']:>14.1f} "
-              f"{r['scipy_exact_frame_us'] / r['rust_frame_us']:>6.0f}× {r['scipy_naive_frame_us']:>9.1f} "
-              f"{r['rust_batch_fps']:>13.0f} {r['scipy_exact_batch_fps']:>14.0f} "
-              f"{r['rust_batch_fps'] / r['scipy_exact_batch_fps']:>6.0f}× {r['max_abs_diff']:>10.1e}")
+        print(f"{r['scene']:<18} {r['points']:>8} | {r['rust_frame_us']:>13.1f} {r['scipy_frame_us']:>10.1f} "
+              f"{r['scipy_frame_us'] / r['rust_frame_us']:>5.0f}× {r['scipy_filtered_frame_us']:>10.1f} | "
+              f"{r['rust_batch_fps']:>13.0f} {r['scipy_batch_fps']:>11.0f} {r['rust_batch_fps'] / r['scipy_batch_fps']:>5.0f}× | "
+              f"{r['max_abs_diff']:>9.1e}")
     worst = max(r["max_abs_diff"] for r in rows)
-    print(f"\nper-frame ratio (SciPy exact / Rust): "
-          + ", ".join(f"{r['scene']} {r['scipy_exact_frame_us'] / r['rust_frame_us']:.0f}×" for r in rows))
-    print(f"values: max |SciPy exact − Rust| = {worst:.2e} m over all scenes and frames")
+    print("\nper-frame speed-up over SciPy cKDTree (one thread each): "
+          + ", ".join(f"{r['scene']} {r['scipy_frame_us'] / r['rust_frame_us']:.0f}×" for r in rows))
+    print(f"values: max |SciPy − Rust| = {worst:.2e} m over all scenes, frames and both SciPy variants")
     if worst > 1e-5:
         sys.exit("SciPy and Rust disagree")
 

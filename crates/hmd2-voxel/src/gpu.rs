@@ -77,16 +77,36 @@ impl GpuContext {
     }
 
     async fn new_async() -> Result<Self, VoxelError> {
-        let instance = wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
-        let adapter = instance
-            .request_adapter(&wgpu::RequestAdapterOptions {
-                power_preference: wgpu::PowerPreference::HighPerformance,
-                force_fallback_adapter: false,
-                compatible_surface: None,
-                apply_limit_buckets: false,
-            })
-            .await
-            .map_err(|e| VoxelError::GpuUnavailable(e.to_string()))?;
+        // Without `WGPU_BACKEND`, try the primary backends (Vulkan, Metal, DX12) first: the GL
+        // backend's EGL probing is slow and noisy on headless machines; fall back to it after.
+        let env_backends = std::env::var_os("WGPU_BACKEND").is_some();
+        let mut tries = vec![wgpu::InstanceDescriptor::new_without_display_handle_from_env()];
+        if !env_backends {
+            let mut primary = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
+            primary.backends = wgpu::Backends::PRIMARY;
+            tries.insert(0, primary);
+        }
+        let mut last_error = String::from("no backend tried");
+        let mut found = None;
+        for desc in tries {
+            let instance = wgpu::Instance::new(desc);
+            match instance
+                .request_adapter(&wgpu::RequestAdapterOptions {
+                    power_preference: wgpu::PowerPreference::HighPerformance,
+                    force_fallback_adapter: false,
+                    compatible_surface: None,
+                    apply_limit_buckets: false,
+                })
+                .await
+            {
+                Ok(adapter) => {
+                    found = Some(adapter);
+                    break;
+                }
+                Err(e) => last_error = e.to_string(),
+            }
+        }
+        let adapter = found.ok_or(VoxelError::GpuUnavailable(last_error))?;
         let info = adapter.get_info();
         let al = adapter.limits();
         let limits = wgpu::Limits {
