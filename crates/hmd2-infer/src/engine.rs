@@ -83,6 +83,7 @@ pub struct Engine {
     samples: usize,
     steps: usize,
     use_pc: bool,
+    session: SessionConfig,
     x: Vec<f32>,
     x0: Vec<f32>,
     noise: Vec<f32>,
@@ -128,6 +129,7 @@ impl Engine {
             samples: options.samples,
             steps,
             use_pc: options.use_pc,
+            session: options.session,
             x: vec![0.0; n],
             x0: vec![0.0; n],
             noise: vec![0.0; n],
@@ -181,6 +183,11 @@ impl Engine {
             Model::Diffusion { denoiser, .. } => denoiser.graph(),
             Model::Regressor { .. } => "regressor",
         }
+    }
+
+    /// The session settings the engine was made with.
+    pub fn session_config(&self) -> SessionConfig {
+        self.session
     }
 
     pub fn timings(&self) -> Timings {

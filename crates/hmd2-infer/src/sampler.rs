@@ -454,10 +454,35 @@ pub fn pc_features_for(engine: &mut Engine, T_world_head: &[Iso3], points: &[Vec
 
 /// Samples the body for a whole sequence (see the module docs for the windowing).
 /// `progress(frames_done, frames_total)` is called after each window.
+///
+/// The PC features (voxel grids + encoder) are computed on a second thread with its own
+/// PC-encoder session, overlapping the denoiser (DESIGN.md §7: the second core runs the
+/// pipeline); [`sample_sequence_single_thread`] does the same work inline, with identical results.
 pub fn sample_sequence(
     engine: &mut Engine,
     input: &OfflineInput<'_>,
     options: &OfflineOptions,
+    progress: impl FnMut(usize, usize),
+) -> Result<OfflineOutput> {
+    sample_sequence_impl(engine, input, options, true, progress)
+}
+
+/// [`sample_sequence`] with the PC features computed inline (one thread besides rayon's
+/// voxelisation); for comparisons and constrained embedders.
+pub fn sample_sequence_single_thread(
+    engine: &mut Engine,
+    input: &OfflineInput<'_>,
+    options: &OfflineOptions,
+    progress: impl FnMut(usize, usize),
+) -> Result<OfflineOutput> {
+    sample_sequence_impl(engine, input, options, false, progress)
+}
+
+fn sample_sequence_impl(
+    engine: &mut Engine,
+    input: &OfflineInput<'_>,
+    options: &OfflineOptions,
+    pipeline_pc: bool,
     mut progress: impl FnMut(usize, usize),
 ) -> Result<OfflineOutput> {
     let n = input.T_world_head.len();
@@ -490,11 +515,7 @@ pub fn sample_sequence(
         _ => None,
     };
     let before = engine.timings();
-    let points = input.points.filter(|p| !p.is_empty());
-    let pc = match points {
-        Some(pts) if engine.pc_dim() > 0 => Some(pc_features_for(engine, input.T_world_head, pts)?),
-        _ => None,
-    };
+    let points = input.points.filter(|p| !p.is_empty() && engine.pc_dim() > 0);
     let mut ar = Autoregressor::new(engine, options.latency, options.seed)?;
     let k = engine.samples();
     let mut rots = vec![vec![Quat::IDENTITY; n * j]; k];
@@ -505,16 +526,82 @@ pub fn sample_sequence(
         roots[s][idx] = globals[0].translation - root_offset;
     };
     let p = engine.pc_dim();
-    for i in 0..n {
-        let pcf = pc.as_ref().map(|v| &v[i * p..(i + 1) * p]);
-        let im = image.map(|v| &v[i * d..(i + 1) * d]);
-        ar.push_frame(input.T_world_head[i], pcf, im)?;
-        if ar.ready() {
-            ar.run_ready(engine, &offsets, &mut emit)?;
-            progress(ar.emitted(), n);
+    let poses = input.T_world_head;
+    let package = engine.package().clone();
+    let config = engine.session_config();
+    let mut pc_times = (std::time::Duration::ZERO, std::time::Duration::ZERO);
+    std::thread::scope(|scope| -> Result<()> {
+        // PC features chunk by chunk, on a worker thread or inline.
+        let (tx, rx) = std::sync::mpsc::sync_channel::<Result<Vec<f32>>>(2);
+        let worker = match points {
+            Some(pts) if pipeline_pc && n > PC_CHUNK => Some(scope.spawn(move || {
+                let run = || -> Result<(std::time::Duration, std::time::Duration)> {
+                    let mut enc = crate::session::PcEncoderSession::new(&package, &config)?;
+                    let index = hmd2_voxel::SceneIndex::new(pts)?;
+                    let (mut tv, mut te) = (std::time::Duration::ZERO, std::time::Duration::ZERO);
+                    for chunk in poses.chunks(PC_CHUNK) {
+                        let t0 = Instant::now();
+                        let vox = index.voxelize_batch(chunk)?;
+                        tv += t0.elapsed();
+                        let t0 = Instant::now();
+                        let mut feat = Vec::new();
+                        enc.encode_into(&vox, &mut feat)?;
+                        te += t0.elapsed();
+                        if tx.send(Ok(feat)).is_err() {
+                            break;
+                        }
+                    }
+                    Ok((tv, te))
+                };
+                let r = run();
+                if let Err(e) = &r {
+                    let _ = tx.send(Err(InferError::InvalidInput(format!("PC features: {e}"))));
+                }
+                r
+            })),
+            _ => {
+                drop(tx);
+                None
+            }
+        };
+        let inline_index = match (points, &worker) {
+            (Some(pts), None) => Some(hmd2_voxel::SceneIndex::new(pts)?),
+            _ => None,
+        };
+        let mut feat: Vec<f32> = Vec::new();
+        for i in 0..n {
+            if points.is_some() && i % PC_CHUNK == 0 {
+                let chunk = &poses[i..(i + PC_CHUNK).min(n)];
+                feat = match &inline_index {
+                    Some(index) => {
+                        let t0 = Instant::now();
+                        let vox = index.voxelize_batch(chunk)?;
+                        engine.timings_mut().voxels += t0.elapsed();
+                        let mut f = Vec::new();
+                        engine.encode_pc(&vox, &mut f)?;
+                        f
+                    }
+                    None => rx
+                        .recv()
+                        .map_err(|_| InferError::InvalidInput("the PC feature thread stopped".into()))??,
+                };
+            }
+            let r = i % PC_CHUNK;
+            let pcf = points.is_some().then(|| &feat[r * p..(r + 1) * p]);
+            let im = image.map(|v| &v[i * d..(i + 1) * d]);
+            ar.push_frame(poses[i], pcf, im)?;
+            if ar.ready() {
+                ar.run_ready(engine, &offsets, &mut emit)?;
+                progress(ar.emitted(), n);
+            }
         }
-    }
-    ar.flush(engine, &offsets, &mut emit)?;
+        ar.flush(engine, &offsets, &mut emit)?;
+        drop(rx);
+        if let Some(w) = worker {
+            pc_times = w.join().map_err(|_| InferError::InvalidInput("the PC feature thread panicked".into()))??;
+        }
+        Ok(())
+    })?;
     progress(n, n);
     let motions = rots
         .into_iter()
@@ -525,10 +612,10 @@ pub fn sample_sequence(
     Ok(OfflineOutput {
         motions,
         latency: ar.latency(),
-        used_pc: pc.is_some(),
+        used_pc: points.is_some(),
         timings: Timings {
-            voxels: after.voxels - before.voxels,
-            pc_encoder: after.pc_encoder - before.pc_encoder,
+            voxels: after.voxels - before.voxels + pc_times.0,
+            pc_encoder: after.pc_encoder - before.pc_encoder + pc_times.1,
             denoiser: after.denoiser - before.denoiser,
             scheduler: after.scheduler - before.scheduler,
             fk: after.fk - before.fk,

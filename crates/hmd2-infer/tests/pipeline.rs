@@ -39,6 +39,19 @@ fn offline_output_is_stitched_complete_and_deterministic() {
 }
 
 #[test]
+fn pc_pipeline_thread_gives_the_same_motion() {
+    use hmd2_infer::sampler::sample_sequence_single_thread;
+    let (poses, points) = walk(1300, 13);
+    let input = OfflineInput { T_world_head: &poses, points: Some(&points), image: None, offsets: None };
+    let o = OfflineOptions { latency: 24, seed: 1 };
+    let a = sample_sequence(&mut engine(1), &input, &o, |_, _| {}).unwrap();
+    let b = sample_sequence_single_thread(&mut engine(1), &input, &o, |_, _| {}).unwrap();
+    assert!(a.used_pc && b.used_pc);
+    assert_eq!(a.motions[0].local_rotations, b.motions[0].local_rotations);
+    assert!(a.timings.pc_encoder > std::time::Duration::ZERO && a.timings.voxels > std::time::Duration::ZERO);
+}
+
+#[test]
 fn samples_are_diverse_and_independent_of_k() {
     let (poses, points) = walk(100, 2);
     let three = offline(&poses, Some(&points), 10, 3, 3);
