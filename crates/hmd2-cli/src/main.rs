@@ -5,6 +5,7 @@ use clap::{Parser, Subcommand};
 mod bench;
 mod dataset;
 mod demo;
+mod eval;
 mod golden;
 mod infer;
 mod inspect;
@@ -32,6 +33,8 @@ enum Command {
     Infer(infer::InferArgs),
     /// Run the shipped model on the shipped sample and write a .glb plus a short summary.
     Demo(demo::DemoArgs),
+    /// Evaluate models on a split as the paper does: report.json, report.md and plots.
+    Eval(eval::EvalArgs),
     /// Engine latency/throughput (streaming h=10, offline h=180) and PyTorch eager side by side.
     Bench(bench::BenchArgs),
 }
@@ -46,5 +49,6 @@ fn main() -> anyhow::Result<()> {
         Command::Infer(a) => infer::run(a),
         Command::Demo(a) => demo::run(a),
         Command::Bench(a) => bench::run(a),
+        Command::Eval(a) => eval::run(a),
     }
 }

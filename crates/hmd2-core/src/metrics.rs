@@ -145,7 +145,7 @@ pub fn foot_sliding_cm_s(
 pub fn frechet_distance(a: &[f32], b: &[f32], dim: usize) -> Result<f64> {
     use nalgebra::{DMatrix, DVector};
     let stats = |x: &[f32]| -> Result<(DVector<f64>, DMatrix<f64>)> {
-        if dim == 0 || x.len() % dim != 0 || x.len() / dim < 2 {
+        if dim == 0 || !x.len().is_multiple_of(dim) || x.len() / dim < 2 {
             return Err(Error::invalid("FID", ErrorKind::Shape, format!("{} values is not ≥ 2 rows of {dim}", x.len())));
         }
         let n = x.len() / dim;
@@ -172,7 +172,7 @@ pub fn frechet_distance(a: &[f32], b: &[f32], dim: usize) -> Result<f64> {
 /// Diversity: the mean L2 distance between `pairs` pairs of distinct rows drawn with a fixed
 /// linear-congruential sequence from `seed` (EDGE / Bailando style; deterministic).
 pub fn diversity(features: &[f32], dim: usize, pairs: usize, seed: u64) -> Result<f64> {
-    if dim == 0 || features.len() % dim != 0 || features.len() / dim < 2 {
+    if dim == 0 || !features.len().is_multiple_of(dim) || features.len() / dim < 2 {
         return Err(Error::invalid("diversity", ErrorKind::Shape, format!("{} values is not ≥ 2 rows of {dim}", features.len())));
     }
     let n = features.len() / dim;
