@@ -146,7 +146,11 @@ pub fn frechet_distance(a: &[f32], b: &[f32], dim: usize) -> Result<f64> {
     use nalgebra::{DMatrix, DVector};
     let stats = |x: &[f32]| -> Result<(DVector<f64>, DMatrix<f64>)> {
         if dim == 0 || !x.len().is_multiple_of(dim) || x.len() / dim < 2 {
-            return Err(Error::invalid("FID", ErrorKind::Shape, format!("{} values is not ≥ 2 rows of {dim}", x.len())));
+            return Err(Error::invalid(
+                "FID",
+                ErrorKind::Shape,
+                format!("{} values is not ≥ 2 rows of {dim}", x.len()),
+            ));
         }
         let n = x.len() / dim;
         let m = DMatrix::from_row_slice(n, dim, &x.iter().map(|&v| v as f64).collect::<Vec<_>>());
@@ -173,7 +177,11 @@ pub fn frechet_distance(a: &[f32], b: &[f32], dim: usize) -> Result<f64> {
 /// linear-congruential sequence from `seed` (EDGE / Bailando style; deterministic).
 pub fn diversity(features: &[f32], dim: usize, pairs: usize, seed: u64) -> Result<f64> {
     if dim == 0 || !features.len().is_multiple_of(dim) || features.len() / dim < 2 {
-        return Err(Error::invalid("diversity", ErrorKind::Shape, format!("{} values is not ≥ 2 rows of {dim}", features.len())));
+        return Err(Error::invalid(
+            "diversity",
+            ErrorKind::Shape,
+            format!("{} values is not ≥ 2 rows of {dim}", features.len()),
+        ));
     }
     let n = features.len() / dim;
     let mut state = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);

@@ -93,13 +93,21 @@ impl Motion {
         let j = self.joints();
         let root_static = j > 1
             && self.skeleton.children(0).count() == 1
-            && self.local_rotations.iter().step_by(j).all(|q| crate::rotation::angle_between_rad(*q, Quat::IDENTITY) < 1e-6);
+            && self
+                .local_rotations
+                .iter()
+                .step_by(j)
+                .all(|q| crate::rotation::angle_between_rad(*q, Quat::IDENTITY) < 1e-6);
         if !root_static {
             return Ok(None);
         }
         let joints: Vec<crate::skeleton::Joint> = self.skeleton.joints[1..]
             .iter()
-            .map(|x| crate::skeleton::Joint { name: x.name.clone(), parent: x.parent.and_then(|p| p.checked_sub(1)), offset: x.offset })
+            .map(|x| crate::skeleton::Joint {
+                name: x.name.clone(),
+                parent: x.parent.and_then(|p| p.checked_sub(1)),
+                offset: x.offset,
+            })
             .collect();
         let skeleton = Skeleton::new(self.skeleton.name.clone(), joints, self.skeleton.head_frame)?;
         // The new root's world position per frame is its old FK position, kept in the translation
@@ -215,15 +223,30 @@ mod tests {
 
     #[test]
     fn static_root_is_dropped_and_positions_kept() {
-        let j = |name: &str, parent: Option<usize>, o: [f32; 3]| crate::skeleton::Joint { name: name.into(), parent, offset: Vec3::from_array(o) };
+        let j = |name: &str, parent: Option<usize>, o: [f32; 3]| crate::skeleton::Joint {
+            name: name.into(),
+            parent,
+            offset: Vec3::from_array(o),
+        };
         let skel = Skeleton::new(
             "t",
-            vec![j("joint_Root", None, [0.0; 3]), j("Hips", Some(0), [0.1, 0.9, -4.0]), j("Head", Some(1), [0.0, 0.0, 0.7])],
+            vec![
+                j("joint_Root", None, [0.0; 3]),
+                j("Hips", Some(0), [0.1, 0.9, -4.0]),
+                j("Head", Some(1), [0.0, 0.0, 0.7]),
+            ],
             Quat::IDENTITY,
         )
         .unwrap();
         let rots = vec![Quat::IDENTITY, Quat::from_rotation_z(0.3), Quat::from_rotation_x(0.2)];
-        let m = Motion::new(skel, vec![Vec3::ZERO, Vec3::new(0.1, 0.9, -4.0), Vec3::new(0.0, 0.0, 0.7)], 30.0, rots, vec![Vec3::ZERO]).unwrap();
+        let m = Motion::new(
+            skel,
+            vec![Vec3::ZERO, Vec3::new(0.1, 0.9, -4.0), Vec3::new(0.0, 0.0, 0.7)],
+            30.0,
+            rots,
+            vec![Vec3::ZERO],
+        )
+        .unwrap();
         let d = m.drop_static_root().unwrap().unwrap();
         assert_eq!(d.joints(), 2);
         assert_eq!(d.skeleton.joints[0].name, "Hips");
