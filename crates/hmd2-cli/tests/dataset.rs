@@ -33,7 +33,8 @@ fn dataset_sequences_are_consistent() {
     std::os::unix::fs::symlink(src.join("cfg"), input.join("cfg")).unwrap();
     for c in CLIPS {
         for ext in ["bvh.gz", "json"] {
-            std::os::unix::fs::symlink(src.join(format!("data/{c}.{ext}")), input.join(format!("data/{c}.{ext}"))).unwrap();
+            std::os::unix::fs::symlink(src.join(format!("data/{c}.{ext}")), input.join(format!("data/{c}.{ext}")))
+                .unwrap();
         }
     }
     let out = tmp.path().join("out");
@@ -47,13 +48,15 @@ fn dataset_sequences_are_consistent() {
         .unwrap();
     assert!(status.success());
 
-    let split: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("split.json")).unwrap()).unwrap();
+    let split: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("split.json")).unwrap()).unwrap();
     assert_eq!(split["test"], serde_json::json!(["dataset-2_walk_elderly_001"]));
     assert_eq!(split["val"], serde_json::json!(["dataset-2_walk_youthful_001"]));
     assert_eq!(split["train"].as_array().unwrap().len(), 2);
 
     let dir = out.join("sequences/dataset-2_walk_normal_001");
-    let meta: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("hmd2.json")).unwrap()).unwrap();
+    let meta: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("hmd2.json")).unwrap()).unwrap();
     let hf: Vec<f32> = meta["head_frame_xyzw"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap() as f32).collect();
     let seq = Sequence::load(&dir).unwrap();
     let mut body = seq.body.clone().unwrap();
@@ -61,7 +64,14 @@ fn dataset_sequences_are_consistent() {
 
     // The trajectory the engine reads (device × calibration) is the GT head at 60 Hz.
     let (_, heads) = seq.T_world_head_at(60.0).unwrap();
-    let (rots, roots) = hmd2_core::resample::resample_motion(&body.local_rotations, &body.root_translations, body.joints(), body.fps, 60.0).unwrap();
+    let (rots, roots) = hmd2_core::resample::resample_motion(
+        &body.local_rotations,
+        &body.root_translations,
+        body.joints(),
+        body.fps,
+        60.0,
+    )
+    .unwrap();
     let body60 = hmd2_core::Motion::new(body.skeleton.clone(), body.offsets.clone(), 60.0, rots, roots).unwrap();
     let gt_heads = body60.T_world_head();
     let n = heads.len().min(gt_heads.len());
@@ -92,7 +102,11 @@ fn dataset_sequences_are_consistent() {
     assert!(near as f32 > 0.2 * pts.len() as f32, "{near} of {} filtered points within 3 cm of the floor", pts.len());
     let feet = &body.skeleton.groups.feet;
     let j = body.joints();
-    let low = body.global_positions().chunks(j).map(|f| feet.iter().map(|&k| f[k].z).fold(f32::INFINITY, f32::min)).fold(f32::INFINITY, f32::min);
+    let low = body
+        .global_positions()
+        .chunks(j)
+        .map(|f| feet.iter().map(|&k| f[k].z).fold(f32::INFINITY, f32::min))
+        .fold(f32::INFINITY, f32::min);
     assert!((low - floor).abs() < 0.05, "lowest foot {low}, floor {floor}");
 
     // The first head is where the world starts (within [-1, 1]³).
