@@ -195,6 +195,14 @@ pub fn run(a: &BenchArgs) -> Result<()> {
     })?;
     put("window_ms", window.median_ms.into());
     put("window_p99_ms", window.p99_ms.into());
+    let wt = engine.timings();
+    put(
+        "window_split_ms",
+        serde_json::json!({
+            "denoiser_per_call": wt.denoiser.as_secs_f64() * 1e3 / wt.denoiser_calls.max(1) as f64,
+            "ddim_per_window": wt.scheduler.as_secs_f64() * 1e3 / wt.windows.max(1) as f64,
+        }),
+    );
 
     let (poses, points) = synthetic((a.offline_seconds.max(a.stream_seconds) * 60.0) as usize + 1, 3);
     let index = hmd2_voxel::SceneIndex::new(&points)?;
@@ -279,7 +287,11 @@ pub fn run(a: &BenchArgs) -> Result<()> {
     );
 
     // PyTorch eager.
-    let torch = if a.no_torch { None } else { torch_side(&model, steps).map_err(|e| eprintln!("PyTorch side skipped: {e:#}")).ok() };
+    let torch = if a.no_torch {
+        None
+    } else {
+        torch_side(&model, steps).map_err(|e| eprintln!("PyTorch side skipped: {e:#}")).ok()
+    };
     if let Some(tj) = &torch {
         let tw = tj["window_ms"]["median_ms"].as_f64().unwrap_or(f64::NAN);
         let td = tj["denoiser"]["median_ms"].as_f64().unwrap_or(f64::NAN);
@@ -296,22 +308,42 @@ pub fn run(a: &BenchArgs) -> Result<()> {
     }
     let v = serde_json::Value::Object(res);
     let num = |k: &str| v[k].as_f64().map_or("—".to_string(), |x| format!("{x:.3}"));
-    println!("hmd2 bench — {} (T={t}, S={steps}, {graph}, 1 thread per session){}", package.manifest.name, if untrained { "  [UNTRAINED tiny package]" } else { "" });
+    println!(
+        "hmd2 bench — {} (T={t}, S={steps}, {graph}, 1 thread per session){}",
+        package.manifest.name,
+        if untrained { "  [UNTRAINED tiny package]" } else { "" }
+    );
     println!("{:<44} {:>12} {:>12}", "", "median ms", "p99 ms");
     println!("{:<44} {:>12.3} {:>12.3}", "denoiser call, fp32", fp32.median_ms, fp32.p99_ms);
     if let Some(s) = int8 {
         println!("{:<44} {:>12.3} {:>12.3}", "denoiser call, int8", s.median_ms, s.p99_ms);
     }
     println!("{:<44} {:>12.3} {:>12.3}", format!("window ({steps} steps, {graph})"), window.median_ms, window.p99_ms);
+    println!("  window split: {}", v["window_split_ms"]);
     if let Some(s) = pc_frame {
         println!("{:<44} {:>12.3} {:>12.3}", "PC feature of a frame (voxels + encoder)", s.median_ms, s.p99_ms);
     }
     println!("{:<44} {:>12.4} {:>12.4}", "decode + FK + stitch of a frame", fk.median_ms, fk.p99_ms);
-    println!("{:<44} {:>12.3} {:>12.3}", format!("tracker push, h={}", tracker_latency(&v)), push.median_ms, push.p99_ms);
+    println!(
+        "{:<44} {:>12.3} {:>12.3}",
+        format!("tracker push, h={}", tracker_latency(&v)),
+        push.median_ms,
+        push.p99_ms
+    );
     println!();
-    println!("streaming h={}: {} frames/s end to end (target ≥ 120; p99 push {:.1} ms, target < 167)", tracker_latency(&v), num("stream_h10_fps"), push.p99_ms);
+    println!(
+        "streaming h={}: {} frames/s end to end (target ≥ 120; p99 push {:.1} ms, target < 167)",
+        tracker_latency(&v),
+        num("stream_h10_fps"),
+        push.p99_ms
+    );
     println!("  per frame ms: {}", v["stream_split_ms_per_frame"]);
-    println!("offline h={}: {} frames/s → 15 min in {} s (target ≤ 60)", r.latency, num("offline_h180_fps"), num("offline_15min_s"));
+    println!(
+        "offline h={}: {} frames/s → 15 min in {} s (target ≤ 60)",
+        r.latency,
+        num("offline_h180_fps"),
+        num("offline_15min_s")
+    );
     println!("  seconds: {}", v["offline_split_s"]);
     match &torch {
         Some(_) => println!(
