@@ -143,7 +143,7 @@ fn torch_side(model: &Path, steps: usize) -> Result<serde_json::Value> {
     }
     let text = String::from_utf8_lossy(&out.stdout);
     let line = text.lines().last().unwrap_or("");
-    Ok(serde_json::from_str(line).with_context(|| format!("parsing bench_torch output `{line}`"))?)
+    serde_json::from_str(line).with_context(|| format!("parsing bench_torch output `{line}`"))
 }
 
 pub fn run(a: &BenchArgs) -> Result<()> {

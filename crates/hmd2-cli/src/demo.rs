@@ -89,8 +89,19 @@ pub fn run(a: &DemoArgs) -> Result<()> {
     std::fs::write(&sp, serde_json::to_string_pretty(&summary)?).with_context(|| sp.display().to_string())?;
     println!("hmd2 demo");
     println!("  sequence  {}", sequence.display());
-    println!("  model     {} ({}){}", r.package.manifest.name, model.display(), if untrained { "  <-- UNTRAINED RANDOM" } else { "" });
-    println!("  frames    {} ({:.1} s at 60 Hz), {} scene points, PC condition {}", r.frames, r.frames as f64 / 60.0, r.points, if r.output.used_pc { "on" } else { "off" });
+    println!(
+        "  model     {} ({}){}",
+        r.package.manifest.name,
+        model.display(),
+        if untrained { "  <-- UNTRAINED RANDOM" } else { "" }
+    );
+    println!(
+        "  frames    {} ({:.1} s at 60 Hz), {} scene points, PC condition {}",
+        r.frames,
+        r.frames as f64 / 60.0,
+        r.points,
+        if r.output.used_pc { "on" } else { "off" }
+    );
     println!(
         "  sampling  T={} h={} S={} {} — {} windows in {:.2} s ({:.0} frames/s)",
         r.package.window(),

@@ -122,7 +122,11 @@ pub(crate) fn default_model() -> Result<Option<PathBuf>> {
         _ => bail!(
             "{} holds several packages ({}); write the default's folder name into models/DEFAULT or pass --model",
             models.display(),
-            pkgs.iter().filter_map(|p| p.file_name()).map(|n| n.to_string_lossy().into_owned()).collect::<Vec<_>>().join(", ")
+            pkgs.iter()
+                .filter_map(|p| p.file_name())
+                .map(|n| n.to_string_lossy().into_owned())
+                .collect::<Vec<_>>()
+                .join(", ")
         ),
     }
 }
@@ -197,9 +201,11 @@ pub(crate) fn run_offline(a: &InferArgs, model: &Path) -> Result<Inferred> {
     } else {
         let b = indicatif::ProgressBar::new(n as u64);
         b.set_style(
-            indicatif::ProgressStyle::with_template("{spinner} {msg} [{bar:40}] {pos}/{len} frames ({per_sec}, eta {eta})")
-                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
-                .progress_chars("=> "),
+            indicatif::ProgressStyle::with_template(
+                "{spinner} {msg} [{bar:40}] {pos}/{len} frames ({per_sec}, eta {eta})",
+            )
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+            .progress_chars("=> "),
         );
         b.set_message("sampling");
         b
@@ -210,9 +216,10 @@ pub(crate) fn run_offline(a: &InferArgs, model: &Path) -> Result<Inferred> {
         image: image.as_ref().map(|(v, d)| (v.as_slice(), *d)),
         offsets: Some(&offsets),
     };
-    let output = sample_sequence(&mut engine, &input, &OfflineOptions { latency: a.latency, seed: a.seed }, |done, _| {
-        bar.set_position(done as u64)
-    })?;
+    let output =
+        sample_sequence(&mut engine, &input, &OfflineOptions { latency: a.latency, seed: a.seed }, |done, _| {
+            bar.set_position(done as u64)
+        })?;
     bar.finish_and_clear();
     Ok(Inferred {
         output,

@@ -52,9 +52,11 @@ fn benches(c: &mut Criterion) {
     let n = 20_000;
     let side = hmd2_voxel::synthetic::building_side_m(n);
     let poses = hmd2_voxel::synthetic::walk(side, 36_000, 1);
-    let mut tracker =
-        Tracker::new(Engine::new(p, &EngineOptions::default()).unwrap(), TrackerConfig { latency: Some(10), ..Default::default() })
-            .unwrap();
+    let mut tracker = Tracker::new(
+        Engine::new(p, &EngineOptions::default()).unwrap(),
+        TrackerConfig { latency: Some(10), ..Default::default() },
+    )
+    .unwrap();
     tracker.add_points(&hmd2_voxel::synthetic::building(n, 1));
     #[allow(non_snake_case)]
     let T_head_device: Iso3 = TrackerConfig::default().T_device_head.inverse();

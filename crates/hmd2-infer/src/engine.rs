@@ -37,7 +37,14 @@ pub struct EngineOptions {
 
 impl Default for EngineOptions {
     fn default() -> Self {
-        Self { precision: Precision::Auto, steps: None, eta: None, samples: 1, use_pc: true, session: SessionConfig::default() }
+        Self {
+            precision: Precision::Auto,
+            steps: None,
+            eta: None,
+            samples: 1,
+            use_pc: true,
+            session: SessionConfig::default(),
+        }
     }
 }
 
@@ -121,7 +128,8 @@ impl Engine {
                 (Model::Regressor { session: RegressorSession::new(&package, &options.session)?, out: Vec::new() }, 1)
             }
         };
-        let pc_encoder = if package.pc_dim() > 0 { Some(PcEncoderSession::new(&package, &options.session)?) } else { None };
+        let pc_encoder =
+            if package.pc_dim() > 0 { Some(PcEncoderSession::new(&package, &options.session)?) } else { None };
         let n = options.samples * package.window() * package.motion_dim();
         Ok(Self {
             model,
@@ -204,10 +212,8 @@ impl Engine {
 
     /// PC features of voxel grids (`N × 1000` → `out`, `N × P`).
     pub fn encode_pc(&mut self, voxels: &[f32], out: &mut Vec<f32>) -> Result<()> {
-        let enc = self
-            .pc_encoder
-            .as_mut()
-            .ok_or_else(|| InferError::InvalidInput("the package has no PC encoder".into()))?;
+        let enc =
+            self.pc_encoder.as_mut().ok_or_else(|| InferError::InvalidInput("the package has no PC encoder".into()))?;
         let t0 = Instant::now();
         let r = enc.encode_into(voxels, out);
         self.timings.pc_encoder += t0.elapsed();
@@ -237,7 +243,10 @@ impl Engine {
         }
         if let Some((kv, n)) = known {
             if kv.len() != k * row || n > t {
-                return Err(InferError::InvalidInput(format!("run_window: {} known values, {n} known frames", kv.len())));
+                return Err(InferError::InvalidInput(format!(
+                    "run_window: {} known values, {n} known frames",
+                    kv.len()
+                )));
             }
         }
         let pc = if self.use_pc { cond.pc } else { None };

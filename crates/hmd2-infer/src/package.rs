@@ -193,7 +193,9 @@ impl ModelPackage {
         let text = std::fs::read_to_string(&mpath).map_err(|e| {
             InferError::package(
                 dir,
-                format!("cannot read manifest.json ({e}); a model package is a folder with manifest.json and ONNX graphs"),
+                format!(
+                    "cannot read manifest.json ({e}); a model package is a folder with manifest.json and ONNX graphs"
+                ),
             )
         })?;
         let manifest: Manifest = serde_json::from_str(&text)
@@ -403,8 +405,8 @@ impl ModelPackage {
                 })?;
                 let shape = o.dtype().tensor_shape().map(|sh| sh.to_vec()).unwrap_or_default();
                 let dtype_ok = o.dtype().tensor_type() == Some(ort::value::TensorElementType::Float32);
-                let dims_ok = shape.len() == s.shape.len()
-                    && shape.iter().zip(&s.shape).all(|(a, b)| *a < 0 || *b < 0 || a == b);
+                let dims_ok =
+                    shape.len() == s.shape.len() && shape.iter().zip(&s.shape).all(|(a, b)| *a < 0 || *b < 0 || a == b);
                 if !dtype_ok || !dims_ok {
                     return Err(InferError::package(
                         &file,
@@ -447,7 +449,10 @@ fn expect_graph(
     let check = |what: &str, declared: &[TensorSpec], expected: &[(&str, &[i64])]| -> Result<()> {
         for (name, shape) in expected {
             let d = declared.iter().find(|s| s.name == *name).ok_or_else(|| {
-                InferError::package(dir, format!("graph `{graph}` declares no {what} `{name}` (expected shape {shape:?})"))
+                InferError::package(
+                    dir,
+                    format!("graph `{graph}` declares no {what} `{name}` (expected shape {shape:?})"),
+                )
             })?;
             if d.shape.as_slice() != *shape || d.dtype != "float32" {
                 return Err(InferError::package(
@@ -492,7 +497,10 @@ pub fn skeleton_from_spec(spec: &SkeletonSpec) -> Result<Skeleton> {
     let [x, y, z, w] = spec.head_frame_xyzw;
     let q = Quat::from_xyzw(x, y, z, w);
     if !q.is_finite() || (q.length() - 1.0).abs() > 1e-3 {
-        return Err(InferError::InvalidInput(format!("head_frame_xyzw {:?} is not a unit quaternion", spec.head_frame_xyzw)));
+        return Err(InferError::InvalidInput(format!(
+            "head_frame_xyzw {:?} is not a unit quaternion",
+            spec.head_frame_xyzw
+        )));
     }
     Ok(Skeleton::new(spec.name.clone(), joints, q.normalize())?)
 }

@@ -149,11 +149,9 @@ fn as_result(
 ) -> Result<(ort::environment::Environment, RuntimeLocation)> {
     match r {
         Ok(l) => Ok((l.env.clone(), l.location.clone())),
-        Err((path, detail)) => Err(InferError::RuntimeLoad {
-            path: path.clone(),
-            detail: detail.clone(),
-            min_minor: ort::MINOR_VERSION,
-        }),
+        Err((path, detail)) => {
+            Err(InferError::RuntimeLoad { path: path.clone(), detail: detail.clone(), min_minor: ort::MINOR_VERSION })
+        }
     }
 }
 

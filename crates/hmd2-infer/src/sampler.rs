@@ -197,7 +197,11 @@ impl Autoregressor {
                     self.pc_known.push(true);
                 }
                 Some(v) => {
-                    return Err(InferError::InvalidInput(format!("PC feature of {} values, expected {}", v.len(), self.p)))
+                    return Err(InferError::InvalidInput(format!(
+                        "PC feature of {} values, expected {}",
+                        v.len(),
+                        self.p
+                    )))
                 }
                 None => {
                     self.pc.resize(self.pc.len() + self.p, 0.0);
@@ -581,9 +585,9 @@ fn sample_sequence_impl(
                         engine.encode_pc(&vox, &mut f)?;
                         f
                     }
-                    None => rx
-                        .recv()
-                        .map_err(|_| InferError::InvalidInput("the PC feature thread stopped".into()))??,
+                    None => {
+                        rx.recv().map_err(|_| InferError::InvalidInput("the PC feature thread stopped".into()))??
+                    }
                 };
             }
             let r = i % PC_CHUNK;

@@ -147,13 +147,15 @@ impl LiveScene {
             let d = head - self.index_centre;
             (d.x * d.x + d.y * d.y).sqrt() > 0.5 * r
         };
-        let due = self.pending > 0 && (self.index.is_none() || self.frames_since_rebuild >= self.config.rebuild_every_frames);
+        let due =
+            self.pending > 0 && (self.index.is_none() || self.frames_since_rebuild >= self.config.rebuild_every_frames);
         if !(due || (moved && !self.points.is_empty())) {
             return Ok(());
         }
         let r2 = r * r;
         self.scratch.clear();
-        self.scratch.extend(self.points.iter().copied().filter(|p| (p.x - head.x).powi(2) + (p.y - head.y).powi(2) <= r2));
+        self.scratch
+            .extend(self.points.iter().copied().filter(|p| (p.x - head.x).powi(2) + (p.y - head.y).powi(2) <= r2));
         self.index = match (self.scratch.is_empty(), self.origin) {
             (false, Some(o)) => Some(SceneIndex::with_origin(&self.scratch, o)?),
             _ => None,

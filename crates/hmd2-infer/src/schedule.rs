@@ -185,8 +185,11 @@ mod tests {
         let (x0, eps) = ([0.3f32, -1.0], [0.5f32, 2.0]);
         let c = *s.step_coefficients(0);
         let ap = c.alpha_prev.unwrap();
-        let mut x: Vec<f32> =
-            x0.iter().zip(&eps).map(|(a, e)| (c.alpha_t.sqrt() as f32) * a + ((1.0 - c.alpha_t).sqrt() as f32) * e).collect();
+        let mut x: Vec<f32> = x0
+            .iter()
+            .zip(&eps)
+            .map(|(a, e)| (c.alpha_t.sqrt() as f32) * a + ((1.0 - c.alpha_t).sqrt() as f32) * e)
+            .collect();
         s.step(0, &mut x, &x0, None);
         for i in 0..2 {
             let want = (ap.sqrt() as f32) * x0[i] + ((1.0 - ap).sqrt() as f32) * eps[i];

@@ -240,7 +240,7 @@ impl PcEncoderSession {
     /// Encodes `voxels.len() / 1000` grids into `out` (`N × P`, resized).
     pub fn encode_into(&mut self, voxels: &[f32], out: &mut Vec<f32>) -> Result<()> {
         let per = hmd2_voxel::VOXELS_PER_FRAME;
-        if voxels.len() % per != 0 {
+        if !voxels.len().is_multiple_of(per) {
             return Err(InferError::InvalidInput(format!("{} voxel values is not a multiple of {per}", voxels.len())));
         }
         let n = voxels.len() / per;
@@ -282,7 +282,7 @@ impl RegressorSession {
     /// `head` `[B, T, 18]` → `out` `[B, T, F]`.
     pub fn run_into(&mut self, head: &[f32], window: usize, out: &mut Vec<f32>) -> Result<()> {
         let per = window * hmd2_core::features::HEAD_FEATURE_DIM;
-        if head.is_empty() || head.len() % per != 0 {
+        if head.is_empty() || !head.len().is_multiple_of(per) {
             return Err(InferError::InvalidInput(format!("{} head values is not a multiple of T × 18", head.len())));
         }
         let b = head.len() / per;

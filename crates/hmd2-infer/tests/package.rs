@@ -18,7 +18,8 @@ fn edited(edit: impl FnOnce(&mut serde_json::Value)) -> (tempfile::TempDir, std:
     for f in ["denoiser.onnx", "denoiser_int8.onnx", "pc_encoder.onnx"] {
         std::fs::copy(src.join(f), dir.join(f)).unwrap();
     }
-    let mut m: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(src.join("manifest.json")).unwrap()).unwrap();
+    let mut m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(src.join("manifest.json")).unwrap()).unwrap();
     edit(&mut m);
     std::fs::write(dir.join("manifest.json"), serde_json::to_string(&m).unwrap()).unwrap();
     (d, dir)
@@ -40,9 +41,11 @@ fn the_tiny_packages_are_valid() {
     ModelPackage::open(&data("tiny-regressor")).unwrap();
 }
 
+type Edit = Box<dyn FnOnce(&mut serde_json::Value)>;
+
 #[test]
 fn mismatches_are_refused_with_the_reason() {
-    let cases: Vec<(Box<dyn FnOnce(&mut serde_json::Value)>, &str)> = vec![
+    let cases: Vec<(Edit, &str)> = vec![
         (Box::new(|m| m["feature_version"] = 2.into()), "feature_version 2"),
         (Box::new(|m| m["head_dim"] = 17.into()), "head_dim 17"),
         (Box::new(|m| m["fps"] = 30.into()), "fps 30"),
