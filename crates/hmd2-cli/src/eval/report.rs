@@ -238,9 +238,11 @@ pub fn build(
 }
 
 fn cell(m: &Metrics, k: &str) -> String {
+    // Small quantities (FID, Diversity of a compact feature space) keep three significant digits.
+    let fmt = |x: f64| if x != 0.0 && x.abs() < 1.0 { format!("{x:.3}") } else { format!("{x:.2}") };
     match m.get(k) {
-        Some(v) if v.std > 0.0 => format!("{:.2} ± {:.2}", v.mean, v.std),
-        Some(v) => format!("{:.2}", v.mean),
+        Some(v) if v.std > 0.0 => format!("{} ± {}", fmt(v.mean), fmt(v.std)),
+        Some(v) => fmt(v.mean),
         None => "–".into(),
     }
 }
