@@ -389,9 +389,14 @@ fn soak_three_minutes_flat_memory() {
     soak(3);
 }
 
-/// One hour of 60 Hz input (run with `cargo test -p hmd2-infer --release -- --ignored soak_one_hour`).
+/// One hour of 60 Hz input at full speed (~2 min). Runs in CI (`CI=true`) or with `HMD2_SOAK=1`;
+/// elsewhere it is skipped so that `cargo test` stays quick.
 #[test]
-#[ignore]
 fn soak_one_hour() {
+    let on = |k: &str| std::env::var(k).is_ok_and(|v| !v.is_empty() && v != "0" && v != "false");
+    if !(on("CI") || on("HMD2_SOAK")) {
+        eprintln!("skipped: set HMD2_SOAK=1 (CI sets CI=true) to run the one-hour soak");
+        return;
+    }
     soak(60);
 }
