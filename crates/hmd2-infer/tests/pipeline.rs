@@ -400,3 +400,24 @@ fn soak_one_hour() {
     }
     soak(60);
 }
+
+#[test]
+fn eta_and_regressor_packages() {
+    use hmd2_infer::{Engine, EngineOptions, ModelPackage};
+    let (poses, points) = walk(120, 14);
+    let input = OfflineInput { T_world_head: &poses, points: Some(&points), image: None, offsets: None };
+    let run = |eta: f64, steps: usize, seed: u64| {
+        let mut e =
+            Engine::new(tiny(), &EngineOptions { eta: Some(eta), steps: Some(steps), ..Default::default() }).unwrap();
+        sample_sequence(&mut e, &input, &OfflineOptions { latency: 10, seed }, |_, _| {}).unwrap().motions.remove(0)
+    };
+    let a = run(0.5, 7, 1);
+    assert_eq!(a.local_rotations, run(0.5, 7, 1).local_rotations, "η > 0 is still deterministic per seed");
+    assert_ne!(a.local_rotations, run(0.0, 7, 1).local_rotations);
+    // A regressor package runs through the same windowing (deterministic, no PC).
+    let p = ModelPackage::open(&data("tiny-regressor")).unwrap();
+    let mut e = Engine::new(p, &EngineOptions::default()).unwrap();
+    let r = sample_sequence(&mut e, &input, &OfflineOptions { latency: 10, seed: 0 }, |_, _| {}).unwrap();
+    assert_eq!(r.motions[0].frames(), 120);
+    assert!(!r.used_pc);
+}
