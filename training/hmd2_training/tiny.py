@@ -21,13 +21,17 @@ from .model import Denoiser, HeadOnlyRegressor, MotionAutoencoder, PCAutoencoder
 GOLDEN = pathlib.Path(__file__).resolve().parents[2] / "tests" / "golden" / "kinematics.json"
 
 
-def make(out, kind="diffusion", window=32, seed=0):
+def make(out, kind="diffusion", window=32, seed=0, skeleton=None):
+    """``skeleton``: a skeleton.json of exported tensors (default: hmd2-core's Xsens 23)."""
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
-    k = json.loads(GOLDEN.read_text())["skeleton"]
-    skel = {"name": k["name"], "names": k["names"], "parents": k["parents"], "mean_offsets": k["offsets"],
-            "head_frame_xyzw": [0.0, 0.0, 0.0, 1.0]}
-    mc = ModelConfig(n_joints=len(k["names"]), window=window, width=32, layers=2, heads=2, encoder_hidden=64,
+    if skeleton:
+        skel = json.loads(pathlib.Path(skeleton).read_text())
+    else:
+        k = json.loads(GOLDEN.read_text())["skeleton"]
+        skel = {"name": k["name"], "names": k["names"], "parents": k["parents"], "mean_offsets": k["offsets"],
+                "head_frame_xyzw": [0.0, 0.0, 0.0, 1.0]}
+    mc = ModelConfig(n_joints=len(skel["names"]), window=window, width=32, layers=2, heads=2, encoder_hidden=64,
                      dropout=0.0, pc_dim=0 if kind != "diffusion" else 16)
     cfg = TrainConfig(kind=kind, model=mc, diffusion=DiffusionConfig(train_steps=100, sample_steps=4))
     with tempfile.TemporaryDirectory() as tmp:
@@ -62,8 +66,9 @@ def main():
     p.add_argument("--out", required=True)
     p.add_argument("--kind", default="diffusion", choices=["diffusion", "diffusion_nopc", "regressor", "motion_autoencoder"])
     p.add_argument("--window", type=int, default=32)
+    p.add_argument("--skeleton", help="skeleton.json of exported tensors (default: Xsens 23)")
     a = p.parse_args()
-    make(a.out, a.kind, a.window)
+    make(a.out, a.kind, a.window, skeleton=a.skeleton)
 
 
 if __name__ == "__main__":

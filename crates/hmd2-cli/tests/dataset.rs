@@ -125,4 +125,29 @@ fn dataset_sequences_are_consistent() {
     assert_eq!(ms[..2], hs[..2]);
     assert_eq!(ms[2], 6 * body.joints() as u64);
     assert_eq!(shape("voxels_u8.npy")[1..], [10, 10, 10]);
+
+    // `hmd2 eval` on the test split with a tiny random package of this skeleton: the report has
+    // the documented schema. (The numbers of a random model mean nothing.)
+    let pkg = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/tiny-bandai");
+    let rep = tmp.path().join("report");
+    let status = Command::new(env!("CARGO_BIN_EXE_hmd2"))
+        .args(["eval", "--samples", "2", "--latency", "30", "--motion-encoder", "absent", "--sequences"])
+        .arg(&out)
+        .arg("--model")
+        .arg(&pkg)
+        .arg("--report")
+        .arg(&rep)
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(rep.join("report.json")).unwrap()).unwrap();
+    let m = &r["models"][0];
+    assert_eq!(m["samples"], 2);
+    for k in ["mpjpe_cm", "hand_pe_cm", "upper_pe_cm", "lower_pe_cm", "top5_mpjpe_cm", "floor_pen_cm", "foot_sliding"] {
+        let v = &m["overall"][k];
+        assert!(v["mean"].as_f64().unwrap().is_finite() && v["std"].as_f64().unwrap() >= 0.0, "{k}: {v}");
+    }
+    assert!(m["overall"]["mpjpe_cm"]["mean"].as_f64().unwrap() > 0.0);
+    assert_eq!(m["per_sequence"].as_array().unwrap().len(), 1);
+    assert!(std::fs::read_to_string(rep.join("report.md")).unwrap().contains("| model |"));
 }
