@@ -1,0 +1,87 @@
+"""Writes a package's MODEL_CARD.md from its manifest, its training log and the evaluation report
+(`hmd2 eval` report.json), so the card quotes measured numbers only.
+
+    python -m hmd2_training.card --package ../models/hmd2-bandai --run ../runs/hmd2 \
+        --report ../docs/results/report.json --machine "2-core Intel Xeon KVM guest"
+"""
+import argparse
+import json
+import pathlib
+
+METRICS = [("mpjpe_cm", "MPJPE (cm)"), ("hand_pe_cm", "Hand PE (cm)"), ("upper_pe_cm", "Upper PE (cm)"),
+           ("lower_pe_cm", "Lower PE (cm)"), ("top5_mpjpe_cm", "Top-5 % MPJPE (cm)"), ("fid", "FID"),
+           ("diversity", "Diversity"), ("foot_sliding", "Foot sliding (cm/s)"), ("floor_pen_cm", "Floor penetration (cm)"),
+           ("ms_per_frame", "Runtime (ms per frame, eval settings)")]
+
+
+def fmt(v):
+    return f"{v['mean']:.3g} ± {v['std']:.2g}" if v.get("std") else f"{v['mean']:.3g}"
+
+
+def write(package, run, report, machine, notes=""):
+    package, run = pathlib.Path(package), pathlib.Path(run)
+    m = json.loads((package / "manifest.json").read_text())
+    log = [json.loads(l) for l in (run / "log.jsonl").read_text().splitlines() if l.strip()]
+    last = log[-1] if log else {}
+    vals = [r for r in log if "val_loss" in r]
+    cfg = m["training"]["config"]
+    mc = cfg["model"]
+    lines = [f"# {m['name']}", "",
+             f"Kind: **{m['kind']}**. Skeleton: {len(m['skeleton']['names'])} joints "
+             f"({', '.join(m['skeleton']['names'][:6])}, …). Window T = {m['window']} frames at {m['fps']} Hz. "
+             f"Conditions: PC = {m['conditions']['pc']}, image = {m['conditions']['image']}.", ""]
+    if m["kind"] == "diffusion":
+        lines += [f"Denoiser: width {mc['width']}, {mc['layers']} layers, {mc['heads']} heads, adaLN-Zero timestep "
+                  f"conditioning, x0 prediction; cosine schedule N = {m['schedule']['train_steps']}; default DDIM "
+                  f"S = {m['defaults']['steps']}, η = {m['defaults']['eta']}."
+                  + (f" PC condition dropped with p = {cfg['cond_drop_pc']} in training (classifier-free guidance "
+                     "possible)." if m["conditions"]["pc"] else " No PC condition (the paper's ablation)."), ""]
+    lines += ["## Data", "",
+              "Training split of `hmd2 dataset` on the Bandai-Namco Research Motion Datasets 1 and 2 (real mocap, "
+              "synthetic Aria-style head trajectories and SLAM points; see docs/dataset.md). Validation and test "
+              "hold out whole styles (val: youthful, childish, happy; test: elderly, old, tired). "
+              "License: the data is CC BY-NC 4.0, so this model is for non-commercial use.", "",
+              "## Training", "",
+              f"`python -m hmd2_training.train --kind {cfg['kind']} --data ../data/bandai/tensors --out {run} "
+              f"--width {mc['width']} --layers {mc['layers']} --heads {mc['heads']} --lr {cfg['lr']} "
+              f"--max-minutes {cfg['max_minutes']:g}`  ",
+              f"{last.get('step', 0)} steps of batch {cfg['batch']} in {last.get('minutes', 0):.1f} min on {machine}, "
+              f"one thread, sharing the machine with other jobs. Final train loss {last.get('loss', float('nan')):.4g}"
+              + (f", last validation loss {vals[-1]['val_loss']:.4g} (step {vals[-1]['step']})." if vals else "."),
+              "", "This is a **short CPU run**: the model is far from converged; expect the numbers below to improve "
+              "with a longer run (the training resumes from `ckpt.pt`).", ""]
+    if report:
+        r = json.loads(pathlib.Path(report).read_text())
+        mine = [x for x in r["models"] if x["name"] == m["name"]]
+        if mine:
+            x = mine[0]
+            lines += ["## Test-split metrics", "",
+                      f"`{r['command']}`  ", f"Machine: {r['machine']}. K = {x['samples']} samples, h = {x['latency']}, "
+                      f"S = {x['steps']}; ± is the std over samples.", "",
+                      "| metric | value |", "|---|---|"]
+            lines += [f"| {name} | {fmt(x['overall'][k])} |" for k, name in METRICS if k in x["overall"]]
+            lines.append("")
+    if m.get("int8"):
+        lines += ["## int8", "", f"`denoiser_int8.onnx`: {m['int8']['method']}; relative RMS of x0 vs fp32 on the "
+                  f"golden input: {m['int8']['vs_fp32_golden']['x0_relative_rms']:.3%}.", ""]
+    if notes:
+        lines += ["## Notes", "", notes, ""]
+    lines += ["## Files", "", "`manifest.json` (skeleton, shapes, normalisation baked into the graphs, schedule, "
+              "defaults), the ONNX graphs, `golden/` (PyTorch input → output pairs; tolerance "
+              f"{m['golden']['tolerance']})."]
+    (package / "MODEL_CARD.md").write_text("\n".join(lines) + "\n")
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--package", required=True)
+    p.add_argument("--run", required=True)
+    p.add_argument("--report")
+    p.add_argument("--machine", default="2-core Intel Xeon KVM guest")
+    p.add_argument("--notes", default="")
+    a = p.parse_args()
+    write(a.package, a.run, a.report, a.machine, a.notes)
+
+
+if __name__ == "__main__":
+    main()
