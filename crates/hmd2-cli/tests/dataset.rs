@@ -140,7 +140,8 @@ fn dataset_sequences_are_consistent() {
         .status()
         .unwrap();
     assert!(status.success());
-    let r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(rep.join("report.json")).unwrap()).unwrap();
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(rep.join("report.json")).unwrap()).unwrap();
     let m = &r["models"][0];
     assert_eq!(m["samples"], 2);
     for k in ["mpjpe_cm", "hand_pe_cm", "upper_pe_cm", "lower_pe_cm", "top5_mpjpe_cm", "floor_pen_cm", "foot_sliding"] {
