@@ -132,6 +132,8 @@ pub struct SeqStats {
     pub top5_lower_pe_cm: f32,
     pub floor_pen_cm: f32,
     pub foot_sliding_cm_s: f32,
+    /// Median over frames of |lowest foot joint − floor| (cm): do the feet stay on the floor?
+    pub foot_floor_median_cm: f32,
     #[serde(skip)]
     pub per_frame_mpjpe_cm: Vec<f32>,
 }
@@ -156,6 +158,13 @@ fn sequence_stats(seq: &EvalSequence, pred: &[hmd2_core::glam::Vec3]) -> anyhow:
         top5_lower_pe_cm: metrics::percentile(&lo, 95.0),
         floor_pen_cm: metrics::floor_penetration_cm(pred, j, &g.feet, seq.floor_z)?,
         foot_sliding_cm_s: metrics::foot_sliding_cm_s(pred, gt, j, &g.feet, seq.floor_z, 60.0, Default::default())?,
+        foot_floor_median_cm: {
+            let d: Vec<f32> = pred
+                .chunks(j)
+                .map(|f| 100.0 * (g.feet.iter().map(|&k| f[k].z).fold(f32::INFINITY, f32::min) - seq.floor_z).abs())
+                .collect();
+            metrics::percentile(&d, 50.0)
+        },
         per_frame_mpjpe_cm: mp,
     })
 }

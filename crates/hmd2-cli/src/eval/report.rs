@@ -4,7 +4,8 @@
 //! models: [ModelReport], sweeps: { latency: [SweepPoint], steps: [SweepPoint] } }`; every metric
 //! is `{ "mean", "std" }` over the K samples (std 0 for a deterministic model). Metric keys:
 //! `mpjpe_cm`, `hand_pe_cm`, `upper_pe_cm`, `lower_pe_cm`, `top5_mpjpe_cm`, `top5_upper_pe_cm`,
-//! `top5_lower_pe_cm`, `floor_pen_cm`, `foot_sliding` (cm/s), `fid`, `diversity`,
+//! `top5_lower_pe_cm`, `floor_pen_cm`, `foot_sliding` (cm/s), `foot_floor_median_cm` (median
+//! |lowest foot − floor|), `fid`, `diversity`,
 //! `ms_per_frame`, `ms_per_denoiser_call`.
 
 use std::collections::BTreeMap;
@@ -95,7 +96,7 @@ fn aggregate(stats: &[SeqStats], idx: &[usize], f: impl Fn(&SeqStats) -> f32, fr
 fn metrics_of(stats_per_sample: &[Vec<SeqStats>], idx: &[usize]) -> Metrics {
     let mut m = Metrics::new();
     type Getter = fn(&SeqStats) -> f32;
-    let table: [(&'static str, Getter, bool); 9] = [
+    let table: [(&'static str, Getter, bool); 10] = [
         ("mpjpe_cm", |s| s.mpjpe_cm, true),
         ("hand_pe_cm", |s| s.hand_pe_cm, true),
         ("upper_pe_cm", |s| s.upper_pe_cm, true),
@@ -105,6 +106,7 @@ fn metrics_of(stats_per_sample: &[Vec<SeqStats>], idx: &[usize]) -> Metrics {
         ("top5_lower_pe_cm", |s| s.top5_lower_pe_cm, false),
         ("floor_pen_cm", |s| s.floor_pen_cm, true),
         ("foot_sliding", |s| s.foot_sliding_cm_s, true),
+        ("foot_floor_median_cm", |s| s.foot_floor_median_cm, true),
     ];
     for (key, get, fw) in table {
         let per: Vec<f64> = stats_per_sample.iter().map(|st| aggregate(st, idx, get, fw)).collect();
