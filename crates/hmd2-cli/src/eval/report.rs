@@ -265,9 +265,10 @@ pub fn write(dir: &Path, r: &Report) -> anyhow::Result<()> {
         "diversity",
         "foot_sliding",
         "floor_pen_cm",
+        "foot_floor_median_cm",
         "ms_per_frame",
     ];
-    writeln!(md, "| model | K | h | S | MPJPE ↓ | Hand PE ↓ | Upper PE ↓ | Lower PE ↓ | FID ↓ | Diversity → | Foot sliding → | Floor pen. ↓ | ms/frame |")?;
+    writeln!(md, "| model | K | h | S | MPJPE ↓ | Hand PE ↓ | Upper PE ↓ | Lower PE ↓ | FID ↓ | Diversity → | Foot sliding → | Floor pen. ↓ | Foot–floor median ↓ | ms/frame |")?;
     writeln!(md, "|---|---|---|---|{}", "---|".repeat(cols.len()))?;
     for m in &r.models {
         let cells: Vec<String> = cols.iter().map(|k| cell(&m.overall, k)).collect();
