@@ -53,6 +53,9 @@ pub struct EvalArgs {
     /// DDIM steps (default: each package's).
     #[arg(long)]
     steps: Option<usize>,
+    /// Denoiser precision: auto (each package's default), fp32 or int8.
+    #[arg(long, default_value = "auto")]
+    precision: String,
     /// Evaluate only the first N sequences of the split (sorted by name).
     #[arg(long)]
     limit: Option<usize>,
@@ -187,6 +190,7 @@ pub struct ModelRun {
 #[allow(clippy::too_many_arguments)]
 fn run_model(
     dir: &Path,
+    precision: hmd2_infer::Precision,
     seqs: &[EvalSequence],
     samples: usize,
     latency: usize,
@@ -198,7 +202,7 @@ fn run_model(
     let kind = package.kind;
     let name = package.manifest.name.clone();
     let k = if kind == ModelKind::Regressor { 1 } else { samples };
-    let mut engine = Engine::new(package, &EngineOptions { samples: k, steps, ..Default::default() })?;
+    let mut engine = Engine::new(package, &EngineOptions { samples: k, steps, precision, ..Default::default() })?;
     let names: Vec<String> = engine.skeleton().joints.iter().map(|j| j.name.clone()).collect();
     let t0 = Instant::now();
     let mut stats = vec![Vec::new(); k];
@@ -277,6 +281,7 @@ fn split_names(args: &EvalArgs) -> anyhow::Result<(PathBuf, Vec<String>)> {
 }
 
 pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
+    let precision: hmd2_infer::Precision = args.precision.parse()?;
     let (seq_dir, mut names) = split_names(args)?;
     names.sort();
     if let Some(n) = args.limit {
@@ -314,7 +319,7 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
     let mut runs = Vec::new();
     for m in &args.models {
         let bar = indicatif::ProgressBar::new(seqs.len() as u64).with_message(m.display().to_string());
-        let r = run_model(m, &seqs, args.samples, args.latency, args.steps, &mut encoder, &bar)?;
+        let r = run_model(m, precision, &seqs, args.samples, args.latency, args.steps, &mut encoder, &bar)?;
         bar.finish_and_clear();
         println!("{}: {} samples, h = {}, S = {}, {:.1} s", r.name, r.samples, r.latency, r.steps, r.seconds);
         runs.push(r);
@@ -333,14 +338,14 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
             let mut lat = Vec::new();
             for h in [5usize, 10, 30, 60, 120, 180] {
                 let bar = indicatif::ProgressBar::new(sub.len() as u64).with_message(format!("h = {h}"));
-                let r = run_model(m, sub, args.sweep_samples, h, args.steps, &mut encoder, &bar)?;
+                let r = run_model(m, precision, sub, args.sweep_samples, h, args.steps, &mut encoder, &bar)?;
                 bar.finish_and_clear();
                 lat.push(report::sweep_point("latency", h, &r, &gt_features, dim));
             }
             let mut st = Vec::new();
             for s in [2usize, 3, 5, 10, 20, 40] {
                 let bar = indicatif::ProgressBar::new(sub.len() as u64).with_message(format!("S = {s}"));
-                let r = run_model(m, sub, args.sweep_samples, args.latency, Some(s), &mut encoder, &bar)?;
+                let r = run_model(m, precision, sub, args.sweep_samples, args.latency, Some(s), &mut encoder, &bar)?;
                 bar.finish_and_clear();
                 st.push(report::sweep_point("steps", s, &r, &gt_features, dim));
             }

@@ -231,7 +231,7 @@ pub fn build(
         settings: serde_json::json!({
             "subset": args.subset, "sequences": seqs.len(), "frames": frames, "samples": args.samples,
             "latency_requested": args.latency, "steps": args.steps, "motion_encoder": args.motion_encoder,
-            "sweep_sequences": args.sweep_sequences, "sweep_samples": args.sweep_samples,
+            "sweep_sequences": args.sweep_sequences, "sweep_samples": args.sweep_samples, "precision": args.precision,
         }),
         ground_truth,
         models,
