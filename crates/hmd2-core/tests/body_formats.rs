@@ -4,13 +4,12 @@
 
 use std::path::{Path, PathBuf};
 
-use glam::{DMat3, DVec3, Mat4, Quat, Vec3};
+use glam::{Mat4, Quat, Vec3};
 use hmd2_core::io::bvh::{
-    bvh_from_motion_with_layout, read_bvh, read_bvh_motion, write_bvh, write_bvh_file, BvhChannel, BvhFile, BvhOptions,
+    bvh_from_motion_with_layout, read_bvh, read_bvh_motion, write_bvh, write_bvh_file, BvhFile, BvhOptions,
     BvhWriteOptions,
 };
 use hmd2_core::io::gltf::{motion_to_glb, GltfOptions, Y_UP_NODE};
-use hmd2_core::rotation::Axis;
 use hmd2_core::Motion;
 
 fn shared(rel: &str) -> Option<PathBuf> {
@@ -28,34 +27,8 @@ const CLIP: &str = "bandai-namco/dataset-2/data/dataset-2_walk-turn-left_masculi
 /// Reference FK in the file's own conventions (f64, explicit axis matrices, position channels
 /// replacing OFFSET), converted to hmd2 (`(x, y, z) cm → (x, −z, y) m`).
 fn reference_positions(file: &BvhFile, f: usize) -> Vec<Vec3> {
-    let mut rot: Vec<DMat3> = Vec::new();
-    let mut pos: Vec<DVec3> = Vec::new();
-    let vals = file.frame(f);
-    for (i, j) in file.joints.iter().enumerate() {
-        let mut r = DMat3::IDENTITY;
-        for (k, ch) in j.channels.iter().enumerate() {
-            if let BvhChannel::Rotation(a) = ch {
-                let ang = (vals[j.first_channel + k] as f64).to_radians();
-                r *= match a {
-                    Axis::X => DMat3::from_rotation_x(ang),
-                    Axis::Y => DMat3::from_rotation_y(ang),
-                    Axis::Z => DMat3::from_rotation_z(ang),
-                };
-            }
-        }
-        let t = file.translation_at(i, f).as_dvec3();
-        match j.parent {
-            None => {
-                rot.push(r);
-                pos.push(t);
-            }
-            Some(p) => {
-                pos.push(pos[p] + rot[p] * t);
-                rot.push(rot[p] * r);
-            }
-        }
-    }
-    pos.iter().map(|p| Vec3::new(p.x as f32, -p.z as f32, p.y as f32) * 0.01).collect()
+    // The file's own FK (cm, Y up), then to hmd2's metres and Z up.
+    file.file_positions(f).iter().map(|p| Vec3::new(p.x as f32, -p.z as f32, p.y as f32) * 0.01).collect()
 }
 
 fn max_distance(a: &[Vec3], b: &[Vec3]) -> f32 {

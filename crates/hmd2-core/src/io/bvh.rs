@@ -237,6 +237,42 @@ impl BvhFile {
 
     /// Checks the invariants the converters and the writer rely on: one root at index 0, parents
     /// first, consistent channel offsets, `frame_count × channel_count` values, finite numbers.
+    /// Joint positions of frame `f` by FK in the **file's own conventions** (file units and axes,
+    /// f64): `G_j = G_p · T(translation) · R(channels)`. Independent of the conversion to hmd2
+    /// (it is what the tests check that conversion against), and handy to compare with other
+    /// BVH tools.
+    pub fn file_positions(&self, f: usize) -> Vec<glam::DVec3> {
+        use glam::{DMat3, DVec3};
+        let mut rot: Vec<DMat3> = Vec::with_capacity(self.joints.len());
+        let mut pos: Vec<DVec3> = Vec::with_capacity(self.joints.len());
+        let vals = self.frame(f);
+        for (i, j) in self.joints.iter().enumerate() {
+            let mut r = DMat3::IDENTITY;
+            for (k, ch) in j.channels.iter().enumerate() {
+                if let BvhChannel::Rotation(a) = ch {
+                    let ang = (vals[j.first_channel + k] as f64).to_radians();
+                    r *= match a {
+                        Axis::X => DMat3::from_rotation_x(ang),
+                        Axis::Y => DMat3::from_rotation_y(ang),
+                        Axis::Z => DMat3::from_rotation_z(ang),
+                    };
+                }
+            }
+            let t = self.translation_at(i, f).as_dvec3();
+            match j.parent {
+                None => {
+                    rot.push(r);
+                    pos.push(t);
+                }
+                Some(p) => {
+                    pos.push(pos[p] + rot[p] * t);
+                    rot.push(rot[p] * r);
+                }
+            }
+        }
+        pos
+    }
+
     pub fn validate(&self) -> Result<()> {
         let what = || format!("BVH {}", self.source.display());
         if self.joints.is_empty() {
@@ -1203,39 +1239,6 @@ Frame Time: 0.0333333
         parse_bvh(text, Path::new(name))
     }
 
-    /// Reference FK in file conventions, f64 matrices: `G_j = G_p · T(translation) · R(channels)`.
-    fn file_fk(file: &BvhFile, f: usize) -> Vec<glam::DVec3> {
-        use glam::{DMat3, DVec3};
-        let mut rot: Vec<DMat3> = Vec::new();
-        let mut pos: Vec<DVec3> = Vec::new();
-        for (i, j) in file.joints.iter().enumerate() {
-            let vals = file.frame(f);
-            let mut r = DMat3::IDENTITY;
-            for (k, ch) in j.channels.iter().enumerate() {
-                if let BvhChannel::Rotation(a) = ch {
-                    let ang = (vals[j.first_channel + k] as f64).to_radians();
-                    r *= match a {
-                        Axis::X => DMat3::from_rotation_x(ang),
-                        Axis::Y => DMat3::from_rotation_y(ang),
-                        Axis::Z => DMat3::from_rotation_z(ang),
-                    };
-                }
-            }
-            let t = file.translation_at(i, f).as_dvec3();
-            match j.parent {
-                None => {
-                    rot.push(r);
-                    pos.push(t);
-                }
-                Some(p) => {
-                    pos.push(pos[p] + rot[p] * t);
-                    rot.push(rot[p] * r);
-                }
-            }
-        }
-        pos
-    }
-
     #[test]
     fn parses_hierarchy_and_frames() {
         let b = parse(SMALL, "small.bvh").unwrap();
@@ -1269,7 +1272,7 @@ Frame Time: 0.0333333
         assert!((g[2] - Vec3::new(0.01, -0.02, 1.2)).length() < 1e-6);
         // Every frame, every joint: hmd2 FK = C · (file FK) · scale.
         for f in 0..b.frames() {
-            let reference = file_fk(&b, f);
+            let reference = b.file_positions(f);
             for (j, r) in reference.iter().enumerate() {
                 let expect = Vec3::new(r.x as f32, -r.z as f32, r.y as f32) * 0.01;
                 assert!((g[f * 5 + j] - expect).length() < 1e-6, "frame {f} joint {j}");
@@ -1396,7 +1399,7 @@ Frame Time: 0.0333333
         assert!((m.offsets[1] - Vec3::new(0.01, 0.02, 0.9)).length() < 1e-6);
         let g = m.global_positions();
         for f in 0..3 {
-            let reference = file_fk(&b, f);
+            let reference = b.file_positions(f);
             for j in 1..4 {
                 let r = reference[j];
                 let expect = Vec3::new(r.x as f32, -r.z as f32, r.y as f32) * 0.01;
