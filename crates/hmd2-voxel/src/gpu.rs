@@ -329,14 +329,7 @@ impl GpuVoxelizer {
         out: &mut [f32],
         mut progress: impl FnMut(usize),
     ) -> Result<(), VoxelError> {
-        if out.len() != T_world_head.len() * VOXELS_PER_FRAME {
-            return Err(VoxelError::Shape(format!(
-                "output holds {} values, {} frames need {}",
-                out.len(),
-                T_world_head.len(),
-                T_world_head.len() * VOXELS_PER_FRAME
-            )));
-        }
+        crate::check_batch_output(T_world_head.len(), out.len())?;
         let mut frames = Vec::with_capacity(T_world_head.len());
         for (f, t) in T_world_head.iter().enumerate() {
             if !t.is_finite() {

@@ -251,14 +251,7 @@ impl SceneIndex {
         out: &mut [f32],
         mut progress: impl FnMut(usize),
     ) -> Result<(), VoxelError> {
-        if out.len() != T_world_head.len() * VOXELS_PER_FRAME {
-            return Err(VoxelError::Shape(format!(
-                "output holds {} values, {} frames need {}",
-                out.len(),
-                T_world_head.len(),
-                T_world_head.len() * VOXELS_PER_FRAME
-            )));
-        }
+        crate::check_batch_output(T_world_head.len(), out.len())?;
         let cubes = self.rel_cubes(T_world_head)?;
         const BLOCK: usize = 4096;
         let mut done = 0;

@@ -77,6 +77,15 @@ pub const CELL_SIZE_M: f32 = 0.1;
 /// One frame's grid, `[i][j][k]` flattened with k fastest (index `i·100 + j·10 + k`).
 pub type VoxelGrid = [f32; VOXELS_PER_FRAME];
 
+/// Checks that a batch output buffer holds `frames × 1000` values (shared by every batch path).
+pub(crate) fn check_batch_output(frames: usize, len: usize) -> Result<(), VoxelError> {
+    if len == frames * VOXELS_PER_FRAME {
+        Ok(())
+    } else {
+        Err(VoxelError::Shape(format!("output holds {len} values, {frames} frames need {}", frames * VOXELS_PER_FRAME)))
+    }
+}
+
 /// Flat index of voxel `(i, j, k)` in a [`VoxelGrid`].
 #[inline]
 pub const fn voxel_index(i: usize, j: usize, k: usize) -> usize {
