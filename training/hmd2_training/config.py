@@ -44,6 +44,8 @@ class TrainConfig:
     weight_decay: float = 0.0
     max_steps: int = 20000
     max_minutes: float = 60.0
+    decay_from_minutes: float = -1.0  # >= 0: cosine-decay lr to lr_final_frac·lr from here to max_minutes
+    lr_final_frac: float = 0.05
     cond_drop_pc: float = 0.2   # probability of dropping the PC condition (classifier-free guidance)
     cond_drop_image: float = 0.2
     velocity_loss: float = 1.0  # weight of the frame-to-frame rotation difference loss

@@ -114,8 +114,17 @@ def train(cfg: TrainConfig, pc_ae_dir=None):
         x0 = model(x_t, t.float(), b["head"], pc, keep_pc, torch.zeros(B, T, 0), torch.zeros(B))
         return motion_loss(x0, b["motion"], b["valid"], cfg.velocity_loss)
 
+    def lr_at(minutes: float) -> float:
+        # Time-based, not step-based: on a shared CPU the steps a budget buys are unknown in advance.
+        if cfg.decay_from_minutes < 0 or minutes <= cfg.decay_from_minutes:
+            return cfg.lr
+        frac = min(1.0, (minutes - cfg.decay_from_minutes) / max(1e-6, cfg.max_minutes - cfg.decay_from_minutes))
+        return cfg.lr * (cfg.lr_final_frac + (1 - cfg.lr_final_frac) * 0.5 * (1 + np.cos(np.pi * frac)))
+
     while step < cfg.max_steps and (time.time() - t_start) < cfg.max_minutes * 60:
         model.train()
+        for g in opt.param_groups:
+            g["lr"] = lr_at((time.time() - t_start) / 60)
         idx = rng.choice(len(train_split), size=cfg.batch, replace=False)
         loss = loss_on(train_split, idx, True)
         opt.zero_grad(set_to_none=True)
@@ -124,7 +133,8 @@ def train(cfg: TrainConfig, pc_ae_dir=None):
         opt.step()
         step += 1
         if step % cfg.log_every == 0 or step == 1:
-            rec = {"step": step, "loss": float(loss.detach()), "minutes": (time.time() - t_start) / 60}
+            rec = {"step": step, "loss": float(loss.detach()), "minutes": (time.time() - t_start) / 60,
+                   "lr": opt.param_groups[0]["lr"]}
             if step % cfg.val_every == 0 or step == 1:
                 model.eval()
                 with torch.no_grad():

@@ -7,11 +7,10 @@ use anyhow::{bail, Context, Result};
 use clap::Args;
 use hmd2_core::glam::Vec3;
 use hmd2_core::io::aria::ConfidenceFilter;
-use hmd2_core::{Iso3, Motion, Sequence};
+use hmd2_core::{Motion, Sequence};
 use hmd2_infer::package::{subject_offsets, ModelPackage, Precision};
 use hmd2_infer::sampler::{sample_sequence, OfflineInput, OfflineOptions, OfflineOutput, DEFAULT_OFFLINE_LATENCY};
 use hmd2_infer::{Engine, EngineOptions};
-use npyz::WriterBuilder;
 
 #[derive(Args, Debug, Clone)]
 pub struct InferArgs {
@@ -301,74 +300,12 @@ pub(crate) fn write_motions(out: &Path, motions: &[Motion], meta: serde_json::Va
             }
         }
         Format::Npz => {
-            write_npz(out, motions)?;
+            hmd2_core::io::motion_npz::write_motions_npz(out, motions, meta)?;
             written.push(out.to_path_buf());
-            let side = out.with_extension("json");
-            let m0 = &motions[0];
-            let mut meta = meta;
-            meta["joint_names"] = m0.skeleton.joints.iter().map(|j| j.name.clone()).collect::<Vec<_>>().into();
-            meta["skeleton"] = m0.skeleton.name.clone().into();
-            meta["arrays"] = serde_json::json!({
-                "global_positions": "[K, N, J, 3] m, Z-up world",
-                "global_rotations_xyzw": "[K, N, J, 4] joint orientation in the world, quaternion x,y,z,w",
-                "local_rotations_xyzw": "[K, N, J, 4] local rotations (root: world orientation)",
-                "root_translation": "[K, N, 3] m (root joint position minus its offset)",
-                "parents": "[J] (-1 for the root)", "offsets": "[J, 3] m, bone vectors in the parent frame",
-                "times_s": "[N] s from the first trajectory sample", "fps": "[1]"
-            });
-            std::fs::write(&side, serde_json::to_string_pretty(&meta)?).with_context(|| side.display().to_string())?;
-            written.push(side);
+            written.push(out.with_extension("json"));
         }
     }
     Ok(written)
-}
-
-fn write_npz(path: &Path, motions: &[Motion]) -> Result<()> {
-    let k = motions.len() as u64;
-    let m0 = &motions[0];
-    let (n, j) = (m0.frames() as u64, m0.joints() as u64);
-    let mut pos = Vec::with_capacity((k * n * j * 3) as usize);
-    let mut grot = Vec::with_capacity((k * n * j * 4) as usize);
-    let mut lrot = Vec::with_capacity((k * n * j * 4) as usize);
-    let mut root = Vec::with_capacity((k * n * 3) as usize);
-    for m in motions {
-        let g: Vec<Iso3> = m.global_transforms();
-        for x in &g {
-            pos.extend_from_slice(&x.translation.to_array());
-            grot.extend_from_slice(&x.rotation.to_array());
-        }
-        for q in &m.local_rotations {
-            lrot.extend_from_slice(&q.to_array());
-        }
-        for t in &m.root_translations {
-            root.extend_from_slice(&t.to_array());
-        }
-    }
-    let parents: Vec<i64> = m0.skeleton.joints.iter().map(|x| x.parent.map_or(-1, |p| p as i64)).collect();
-    let offsets: Vec<f32> = m0.offsets.iter().flat_map(|o| o.to_array()).collect();
-    let times: Vec<f64> = (0..n).map(|i| i as f64 / m0.fps).collect();
-    let mut npz = npyz::npz::NpzWriter::create(path).with_context(|| format!("creating {}", path.display()))?;
-    let mut f32s = |name: &str, shape: &[u64], v: &[f32]| -> Result<()> {
-        let mut w = npz.array(name, Default::default())?.default_dtype().shape(shape).begin_nd()?;
-        w.extend(v.iter().copied())?;
-        w.finish()?;
-        Ok(())
-    };
-    f32s("global_positions", &[k, n, j, 3], &pos)?;
-    f32s("global_rotations_xyzw", &[k, n, j, 4], &grot)?;
-    f32s("local_rotations_xyzw", &[k, n, j, 4], &lrot)?;
-    f32s("root_translation", &[k, n, 3], &root)?;
-    f32s("offsets", &[j, 3], &offsets)?;
-    let mut w = npz.array("parents", Default::default())?.default_dtype().shape(&[j]).begin_nd()?;
-    w.extend(parents.iter().copied())?;
-    w.finish()?;
-    let mut w = npz.array("times_s", Default::default())?.default_dtype().shape(&[n]).begin_nd()?;
-    w.extend(times.iter().copied())?;
-    w.finish()?;
-    let mut w = npz.array("fps", Default::default())?.default_dtype().shape(&[1]).begin_nd()?;
-    w.extend([m0.fps])?;
-    w.finish()?;
-    Ok(())
 }
 
 pub(crate) fn summary_json(a: &InferArgs, r: &Inferred, model: &Path, untrained: bool) -> serde_json::Value {

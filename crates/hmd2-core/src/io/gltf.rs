@@ -25,8 +25,9 @@ use gltf_json as json;
 use json::validation::Checked::Valid;
 use json::validation::USize64;
 
-use crate::error::{Error, ErrorKind, Result};
+use crate::error::{Error, ErrorKind, Location, Result};
 use crate::motion::Motion;
+use crate::skeleton::{Joint, Skeleton};
 
 /// Options of [`motion_to_glb`].
 #[derive(Debug, Clone, PartialEq)]
@@ -262,6 +263,144 @@ pub fn write_glb(path: &Path, motion: &Motion, opts: &GltfOptions) -> Result<()>
     std::fs::write(path, bytes).map_err(|e| Error::io(path, e))
 }
 
+/// Reads a motion from a `.glb`/`.gltf` file: the one [`write_glb`] writes, or any file with a
+/// node tree and one animation (see [`glb_to_motion`]).
+pub fn read_glb(path: &Path) -> Result<Motion> {
+    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    glb_to_motion(&bytes, path)
+}
+
+/// Parses glTF bytes into a [`Motion`]:
+/// - **joints**: the first skin's joints, else every node except [`Y_UP_NODE`], ordered parents
+///   first; names from the nodes (`joint<i>` when unnamed);
+/// - **axes**: when the root joint hangs under [`Y_UP_NODE`] the numbers are already hmd2's (Z up);
+///   otherwise the file is taken as glTF's Y up and turned +90° about X;
+/// - **motion**: the first animation's rotation channels per joint and the root's translation
+///   channel, key `f` as frame `f`, the rate from the key times (all channels must share them);
+///   joints without a channel keep their rest rotation. The root's offset is zero and its
+///   translation is the whole root position, so positions equal the file's exactly.
+pub fn glb_to_motion(bytes: &[u8], path: &Path) -> Result<Motion> {
+    let bad = |kind, detail: String| Error::data(path, Location::Whole, kind, detail);
+    let (doc, buffers, _) =
+        ::gltf::import_slice(bytes).map_err(|e| bad(ErrorKind::Syntax, format!("not a readable glTF file: {e}")))?;
+    let nodes: Vec<::gltf::Node> = doc.nodes().collect();
+    let mut parent = vec![None; nodes.len()];
+    for n in &nodes {
+        for c in n.children() {
+            parent[c.index()] = Some(n.index());
+        }
+    }
+    let is_joint: Vec<bool> = match doc.skins().next() {
+        Some(skin) => {
+            let mut v = vec![false; nodes.len()];
+            skin.joints().for_each(|n| v[n.index()] = true);
+            v
+        }
+        None => nodes.iter().map(|n| n.name() != Some(Y_UP_NODE)).collect(),
+    };
+    // Parents first: depth-first from the joint roots, children in file order.
+    let mut order = Vec::new();
+    let mut stack: Vec<usize> =
+        (0..nodes.len()).rev().filter(|&i| is_joint[i] && !parent[i].is_some_and(|p| is_joint[p])).collect();
+    while let Some(i) = stack.pop() {
+        order.push(i);
+        stack.extend(
+            nodes[i].children().map(|c| c.index()).filter(|&c| is_joint[c]).collect::<Vec<_>>().into_iter().rev(),
+        );
+    }
+    if order.is_empty() {
+        return Err(bad(ErrorKind::Empty, "no joint nodes".into()));
+    }
+    let roots = order.iter().filter(|&&i| !parent[i].is_some_and(|p| is_joint[p])).count();
+    if roots != 1 {
+        return Err(bad(ErrorKind::Shape, format!("{roots} joint trees; a skeleton has one root")));
+    }
+    let mut joint_of = vec![usize::MAX; nodes.len()];
+    order.iter().enumerate().for_each(|(j, &i)| joint_of[i] = j);
+    let root_node = order[0];
+    let z_up = parent[root_node].is_some_and(|p| nodes[p].name() == Some(Y_UP_NODE));
+    let to_z_up = if z_up { Quat::IDENTITY } else { Quat::from_rotation_x(std::f32::consts::FRAC_PI_2) };
+
+    let n = order.len();
+    let mut joints = Vec::with_capacity(n);
+    let mut rest_rotation = Vec::with_capacity(n);
+    for (j, &i) in order.iter().enumerate() {
+        let (t, r, _) = nodes[i].transform().decomposed();
+        let offset = if j == 0 { glam::Vec3::ZERO } else { glam::Vec3::from_array(t) };
+        let name = nodes[i].name().map_or_else(|| format!("joint{j}"), str::to_string);
+        joints.push(Joint { name, parent: parent[i].filter(|&p| is_joint[p]).map(|p| joint_of[p]), offset });
+        rest_rotation.push(Quat::from_array(r));
+    }
+    let (root_t, _, _) = nodes[root_node].transform().decomposed();
+
+    let mut times: Option<Vec<f32>> = None;
+    let mut rot: Vec<Option<Vec<Quat>>> = vec![None; n];
+    let mut root_translation: Option<Vec<glam::Vec3>> = None;
+    if let Some(anim) = doc.animations().next() {
+        for ch in anim.channels() {
+            let node = ch.target().node().index();
+            let j = joint_of[node];
+            if j == usize::MAX {
+                continue;
+            }
+            let r = ch.reader(|b| buffers.get(b.index()).map(|d| &d.0[..]));
+            let t: Vec<f32> = r
+                .read_inputs()
+                .ok_or_else(|| bad(ErrorKind::Missing, "an animation channel has no key times".into()))?
+                .collect();
+            match &times {
+                Some(prev) if prev.len() != t.len() => {
+                    return Err(bad(
+                        ErrorKind::Shape,
+                        format!("channels have {} and {} keys; all channels must share key times", prev.len(), t.len()),
+                    ))
+                }
+                None => times = Some(t),
+                _ => {}
+            }
+            match r.read_outputs() {
+                Some(::gltf::animation::util::ReadOutputs::Rotations(q)) => {
+                    rot[j] = Some(q.into_f32().map(Quat::from_array).collect())
+                }
+                Some(::gltf::animation::util::ReadOutputs::Translations(v)) if j == 0 => {
+                    root_translation = Some(v.map(glam::Vec3::from_array).collect())
+                }
+                _ => {}
+            }
+        }
+    }
+    let times = times.unwrap_or_else(|| vec![0.0]);
+    let frames = times.len();
+    if frames == 0 {
+        return Err(bad(ErrorKind::Empty, "the animation has no keys".into()));
+    }
+    let span = times[frames - 1] - times[0];
+    let fps = if frames > 1 && span > 0.0 { (frames - 1) as f64 / span as f64 } else { 30.0 };
+    let mut local_rotations = Vec::with_capacity(frames * n);
+    let mut root_translations = Vec::with_capacity(frames);
+    for f in 0..frames {
+        for j in 0..n {
+            let q = rot[j].as_ref().and_then(|v| v.get(f).copied()).unwrap_or(rest_rotation[j]);
+            local_rotations.push(if j == 0 { to_z_up * q } else { q });
+        }
+        let t = root_translation.as_ref().and_then(|v| v.get(f).copied()).unwrap_or(glam::Vec3::from_array(root_t));
+        root_translations.push(to_z_up * t);
+    }
+    let name = doc
+        .scenes()
+        .next()
+        .and_then(|s| s.name().map(str::to_string))
+        .or_else(|| path.file_stem().map(|s| s.to_string_lossy().into_owned()))
+        .unwrap_or_else(|| "motion".to_string());
+    let rebase = |e: Error| match e {
+        Error::Invalid { kind, detail, what } => bad(kind, format!("{what}: {detail}")),
+        other => other,
+    };
+    let skeleton = Skeleton::new(name, joints, Quat::IDENTITY).map_err(rebase)?;
+    let offsets = skeleton.rest_offsets();
+    Motion::new(skeleton, offsets, fps, local_rotations, root_translations).map_err(rebase)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -375,5 +514,30 @@ mod tests {
         let d = tempfile::tempdir().unwrap();
         write_glb(&d.path().join("m.glb"), &m, &GltfOptions::default()).unwrap();
         assert!(std::fs::metadata(d.path().join("m.glb")).unwrap().len() > 100);
+    }
+
+    #[test]
+    fn read_glb_round_trips_positions() {
+        let m = wave(12);
+        for y_up in [true, false] {
+            let bytes = motion_to_glb(&m, &GltfOptions { y_up, ..Default::default() }).unwrap();
+            let back = glb_to_motion(&bytes, Path::new("wave.glb")).unwrap();
+            assert_eq!(back.frames(), 12);
+            assert!((back.fps - 30.0).abs() < 1e-3, "{}", back.fps);
+            let names: Vec<_> = back.skeleton.joints.iter().map(|j| j.name.clone()).collect();
+            assert_eq!(names, m.skeleton.joints.iter().map(|j| j.name.clone()).collect::<Vec<_>>());
+            let (a, b) = (m.global_positions(), back.global_positions());
+            // Without the axis node the file reads as Y up: turned +90° about X.
+            let c = if y_up { Quat::IDENTITY } else { Quat::from_rotation_x(std::f32::consts::FRAC_PI_2) };
+            let worst = a.iter().zip(&b).map(|(x, y)| (c * *x).distance(*y)).fold(0.0, f32::max);
+            assert!(worst < 1e-5, "y_up {y_up}: {worst}");
+        }
+    }
+
+    #[test]
+    fn read_glb_rejects_garbage() {
+        let e = glb_to_motion(b"glTF\x02\x00\x00\x00garbage", Path::new("x.glb")).unwrap_err();
+        assert!(matches!(e, Error::Data { kind: ErrorKind::Syntax, .. }), "{e}");
+        assert!(e.to_string().contains("x.glb"), "{e}");
     }
 }

@@ -83,12 +83,12 @@ impl NymeriaBody {
 }
 
 /// An array read from the archive: its shape and values in C order.
-struct Array<T> {
-    shape: Vec<u64>,
-    data: Vec<T>,
+pub(crate) struct Array<T> {
+    pub(crate) shape: Vec<u64>,
+    pub(crate) data: Vec<T>,
 }
 
-fn field(key: &str) -> Location {
+pub(crate) fn field(key: &str) -> Location {
     Location::Field(format!("key `{key}`"))
 }
 
@@ -115,7 +115,11 @@ fn read_values<R: Read>(path: &Path, key: &str, npy: NpyFile<R>) -> Result<Vec<f
     Err(Error::data(path, field(key), ErrorKind::Syntax, format!("unsupported dtype {}", npy.dtype().descr())))
 }
 
-fn read_array<R: Read + Seek>(archive: &mut NpzArchive<R>, path: &Path, key: &str) -> Result<Option<Array<f64>>> {
+pub(crate) fn read_array<R: Read + Seek>(
+    archive: &mut NpzArchive<R>,
+    path: &Path,
+    key: &str,
+) -> Result<Option<Array<f64>>> {
     let npy = archive
         .by_name(key)
         .map_err(|e| Error::data(path, field(key), ErrorKind::Syntax, format!("cannot open the array: {e}")))?;
@@ -152,13 +156,13 @@ fn read_array<R: Read + Seek>(archive: &mut NpzArchive<R>, path: &Path, key: &st
     Ok(Some(Array { shape, data }))
 }
 
-fn require<R: Read + Seek>(archive: &mut NpzArchive<R>, path: &Path, key: &str) -> Result<Array<f64>> {
+pub(crate) fn require<R: Read + Seek>(archive: &mut NpzArchive<R>, path: &Path, key: &str) -> Result<Array<f64>> {
     read_array(archive, path, key)?
         .ok_or_else(|| Error::data(path, field(key), ErrorKind::Missing, "required array is absent from the npz"))
 }
 
 /// A one-element array (shape `[]` or `[1]`) as a number.
-fn scalar(path: &Path, key: &str, a: &Array<f64>) -> Result<f64> {
+pub(crate) fn scalar(path: &Path, key: &str, a: &Array<f64>) -> Result<f64> {
     match a.data.as_slice() {
         [v] if v.is_finite() => Ok(*v),
         [v] => Err(Error::data(path, field(key), ErrorKind::NotFinite, format!("value {v}"))),
