@@ -74,21 +74,9 @@ fn format_of(p: &Path) -> Result<Format> {
     }
 }
 
-/// Folders above the current directory and the executable, nearest first.
-fn search_roots() -> Vec<PathBuf> {
-    let mut v = Vec::new();
-    if let Ok(c) = std::env::current_dir() {
-        v.extend(c.ancestors().map(Path::to_path_buf));
-    }
-    if let Some(d) = std::env::current_exe().ok().and_then(|e| e.parent().map(Path::to_path_buf)) {
-        v.extend(d.ancestors().map(Path::to_path_buf));
-    }
-    v
-}
-
 /// The hmd2 checkout (a folder with `crates/hmd2-infer`), if we run inside one.
 pub(crate) fn repo_root() -> Option<PathBuf> {
-    search_roots().into_iter().find(|d| d.join("crates/hmd2-infer").is_dir() && d.join("Cargo.toml").is_file())
+    hmd2_infer::package::repo_root()
 }
 
 /// The tiny random package used when no trained model is shipped.
@@ -96,38 +84,9 @@ pub(crate) fn tiny_package() -> Option<PathBuf> {
     repo_root().map(|r| r.join("crates/hmd2-infer/tests/data/tiny-diffusion")).filter(|p| p.is_dir())
 }
 
-/// The shipped default model: `models/DEFAULT` names a folder of models/; otherwise the only
-/// package (a folder with manifest.json) in models/. `Ok(None)` when models/ holds none.
+/// The shipped default model (see [`hmd2_infer::package::default_model`]).
 pub(crate) fn default_model() -> Result<Option<PathBuf>> {
-    let Some(models) = search_roots().into_iter().map(|d| d.join("models")).find(|d| d.is_dir()) else {
-        return Ok(None);
-    };
-    if let Ok(name) = std::fs::read_to_string(models.join("DEFAULT")) {
-        let p = models.join(name.trim());
-        if !p.join("manifest.json").is_file() {
-            bail!("{} names `{}`, which is not a model package", models.join("DEFAULT").display(), name.trim());
-        }
-        return Ok(Some(p));
-    }
-    let mut pkgs: Vec<PathBuf> = std::fs::read_dir(&models)
-        .with_context(|| format!("reading {}", models.display()))?
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.join("manifest.json").is_file())
-        .collect();
-    pkgs.sort();
-    match pkgs.len() {
-        0 => Ok(None),
-        1 => Ok(pkgs.pop()),
-        _ => bail!(
-            "{} holds several packages ({}); write the default's folder name into models/DEFAULT or pass --model",
-            models.display(),
-            pkgs.iter()
-                .filter_map(|p| p.file_name())
-                .map(|n| n.to_string_lossy().into_owned())
-                .collect::<Vec<_>>()
-                .join(", ")
-        ),
-    }
+    Ok(hmd2_infer::package::default_model()?)
 }
 
 /// The package to use: `--model`, else the shipped default; `allow_tiny` falls back to the tiny

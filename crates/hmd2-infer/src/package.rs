@@ -548,3 +548,61 @@ pub fn subject_offsets(skeleton: &Skeleton, calibration: Option<&Path>) -> Resul
     }
     Ok(offsets)
 }
+
+/// Folders above the current directory and the executable, nearest first.
+fn search_roots() -> Vec<PathBuf> {
+    let mut v = Vec::new();
+    if let Ok(c) = std::env::current_dir() {
+        v.extend(c.ancestors().map(Path::to_path_buf));
+    }
+    if let Some(d) = std::env::current_exe().ok().and_then(|e| e.parent().map(Path::to_path_buf)) {
+        v.extend(d.ancestors().map(Path::to_path_buf));
+    }
+    v
+}
+
+/// The hmd2 checkout (a folder with `crates/hmd2-infer` and a `Cargo.toml`), if the current
+/// directory or the executable is inside one.
+pub fn repo_root() -> Option<PathBuf> {
+    search_roots().into_iter().find(|d| d.join("crates/hmd2-infer").is_dir() && d.join("Cargo.toml").is_file())
+}
+
+/// The shipped default model: the nearest `models/` folder above the current directory or the
+/// executable; `models/DEFAULT` names the default package, else the only package in it.
+/// `Ok(None)` when no `models/` holds a package.
+pub fn default_model() -> Result<Option<PathBuf>> {
+    let Some(models) = search_roots().into_iter().map(|d| d.join("models")).find(|d| d.is_dir()) else {
+        return Ok(None);
+    };
+    if let Ok(name) = std::fs::read_to_string(models.join("DEFAULT")) {
+        let p = models.join(name.trim());
+        if !p.join("manifest.json").is_file() {
+            return Err(InferError::package(
+                &p,
+                format!("{} names `{}`, which is not a model package", models.join("DEFAULT").display(), name.trim()),
+            ));
+        }
+        return Ok(Some(p));
+    }
+    let mut pkgs: Vec<PathBuf> = std::fs::read_dir(&models)
+        .map_err(InferError::io(&models))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.join("manifest.json").is_file())
+        .collect();
+    pkgs.sort();
+    match pkgs.len() {
+        0 => Ok(None),
+        1 => Ok(pkgs.pop()),
+        _ => Err(InferError::package(
+            &models,
+            format!(
+                "holds several packages ({}); write the default's folder name into models/DEFAULT or pass a model",
+                pkgs.iter()
+                    .filter_map(|p| p.file_name())
+                    .map(|n| n.to_string_lossy().into_owned())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ),
+        )),
+    }
+}

@@ -57,6 +57,13 @@ impl FrameCube {
         self.centre_world + Vec3::new(c * ox - s * oy, s * ox + c * oy, oz)
     }
 
+    /// World position of a point given in the cube's yaw frame (m): the inverse of
+    /// [`FrameCube::to_yaw_frame`] (the viewer draws the cube's edges with it).
+    pub fn yaw_frame_to_world(&self, p_yaw: Vec3) -> Vec3 {
+        let (c, s) = (self.heading.x, self.heading.y);
+        self.centre_world + Vec3::new(c * p_yaw.x - s * p_yaw.y, s * p_yaw.x + c * p_yaw.y, p_yaw.z)
+    }
+
     /// Yaw-frame coordinates of a world point (m); inside the cube when each is in [−1, 1].
     pub fn to_yaw_frame(&self, p_world: Vec3) -> Vec3 {
         let d = p_world - self.centre_world;

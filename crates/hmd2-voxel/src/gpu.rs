@@ -183,6 +183,15 @@ impl GpuContext {
         Ok(Self { device, queue, info, layout, fill, main })
     }
 
+    /// The device (the viewer renders with the same one).
+    pub fn device(&self) -> &wgpu::Device {
+        &self.device
+    }
+
+    pub fn queue(&self) -> &wgpu::Queue {
+        &self.queue
+    }
+
     /// The adapter in use (name, backend, device type).
     pub fn adapter_info(&self) -> &wgpu::AdapterInfo {
         &self.info

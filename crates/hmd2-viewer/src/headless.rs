@@ -1,0 +1,99 @@
+//! Headless rendering: one frame of the 3D view into a PNG without a window (offscreen wgpu;
+//! lavapipe in CI), for docs, tests and the frame-time benchmark.
+
+use std::path::Path;
+
+use hmd2_voxel::GpuContext;
+
+use crate::camera::OrbitCamera;
+use crate::error::{Result, ViewerError};
+use crate::recording::{Body, Recording};
+use crate::render::SceneRenderer;
+use crate::scene::{build_scene, frame_params, ViewSettings};
+
+/// An offscreen renderer on the first adapter wgpu offers (`WGPU_BACKEND`, `WGPU_ADAPTER_NAME`
+/// are respected, as in hmd2-voxel).
+pub struct Headless {
+    pub gpu: GpuContext,
+    pub renderer: SceneRenderer,
+    points_generation: u64,
+}
+
+impl Headless {
+    pub fn new() -> Result<Self> {
+        let gpu = GpuContext::new()?;
+        let renderer = SceneRenderer::new(gpu.device(), None);
+        Ok(Self { gpu, renderer, points_generation: 0 })
+    }
+
+    /// Renders frame `frame` of `rec` with `bodies` at `size` pixels. `camera`: `None` frames the
+    /// body under the head as the window does at start ([`OrbitCamera::framing`]).
+    pub fn render(
+        &mut self,
+        rec: &Recording,
+        bodies: &[Body],
+        frame: usize,
+        size: [u32; 2],
+        settings: &ViewSettings,
+        camera: Option<&OrbitCamera>,
+    ) -> Result<image::RgbaImage> {
+        if rec.frames() == 0 {
+            return Err(ViewerError::Input { path: rec.root.clone(), detail: "no frames".into() });
+        }
+        let frame = frame.min(rec.frames() - 1);
+        let camera = camera.copied().unwrap_or_else(|| OrbitCamera::framing(&rec.T_world_head[frame]));
+        // One upload per recording: a pointer-free identity is enough here (one recording per Headless).
+        if self.points_generation == 0 {
+            self.points_generation = 1;
+            self.renderer.set_points(self.gpu.device(), &rec.points, self.points_generation);
+        }
+        let voxel_grid = if settings.layers.voxels { rec.voxel_grid(frame) } else { None };
+        let draw = build_scene(rec, bodies, frame, settings, voxel_grid.as_deref());
+        let params = frame_params(rec, &camera, size, settings);
+        self.renderer.render_to_image(self.gpu.device(), self.gpu.queue(), size, &params, &draw)
+    }
+
+    pub fn adapter_name(&self) -> String {
+        let info = self.gpu.adapter_info();
+        format!("{} ({:?})", info.name, info.backend)
+    }
+}
+
+/// Writes an image as PNG.
+pub fn save_png(image: &image::RgbaImage, path: &Path) -> Result<()> {
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir)
+            .map_err(|e| ViewerError::Input { path: dir.to_path_buf(), detail: e.to_string() })?;
+    }
+    image.save(path).map_err(|source| ViewerError::Image { path: path.to_path_buf(), source })
+}
+
+/// Mean absolute difference of two images over all RGB channels, in 0–255 levels; `None` when
+/// the sizes differ. The one comparison the reference-image tests use.
+pub fn mean_abs_diff(a: &image::RgbaImage, b: &image::RgbaImage) -> Option<f64> {
+    if a.dimensions() != b.dimensions() {
+        return None;
+    }
+    let mut sum = 0u64;
+    for (p, q) in a.pixels().zip(b.pixels()) {
+        for c in 0..3 {
+            sum += (p.0[c] as i32 - q.0[c] as i32).unsigned_abs() as u64;
+        }
+    }
+    Some(sum as f64 / (a.width() as f64 * a.height() as f64 * 3.0))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn mean_abs_diff_counts_levels() {
+        let a = image::RgbaImage::from_pixel(4, 2, image::Rgba([10, 20, 30, 255]));
+        let mut b = a.clone();
+        b.put_pixel(0, 0, image::Rgba([34, 20, 30, 0]));
+        assert_eq!(mean_abs_diff(&a, &a), Some(0.0));
+        assert!((mean_abs_diff(&a, &b).unwrap() - 24.0 / 24.0).abs() < 1e-12);
+        assert_eq!(mean_abs_diff(&a, &image::RgbaImage::new(2, 2)), None);
+    }
+}
