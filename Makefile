@@ -4,7 +4,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test venv lint rust-test py-test golden
+.PHONY: demo test venv lint rust-test py-test golden viewer viewer-screenshot
 
 $(STAMP): training/requirements.txt
 	test -x $(PY) || python3 -m venv $(VENV)
@@ -32,3 +32,11 @@ test: lint rust-test py-test
 # Rewrite tests/golden/ after a deliberate change of a definition in hmd2-core.
 golden:
 	cargo run -p hmd2-cli -- golden --out tests/golden
+
+# The replay window on the shipped Aria sample (generates the body with the shipped model).
+viewer: venv
+	cargo run --release -p hmd2-viewer -- ../shared/data/aria-mps-sample
+
+# docs/viewer.png, made by the viewer's headless mode (offscreen wgpu; lavapipe without a GPU).
+viewer-screenshot: venv
+	cargo run --release -p hmd2-viewer -- ../shared/data/aria-mps-sample --samples 3 --frame 300 --screenshot docs/viewer.png

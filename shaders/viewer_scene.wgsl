@@ -4,6 +4,8 @@
 // Output colours are sRGB-encoded values written to an Rgba8Unorm target (egui's convention).
 
 struct Camera {
+    // proj · view, computed once on the CPU (the points pass runs its vertex shader millions of times)
+    view_proj: mat4x4<f32>,
     view: mat4x4<f32>,
     proj: mat4x4<f32>,
     // width px, height px, 1/width, 1/height
@@ -16,12 +18,9 @@ struct Camera {
 
 @group(0) @binding(0) var<uniform> cam: Camera;
 
+// Corner i of a square drawn as a 4-vertex triangle strip: (−1,−1), (1,−1), (−1,1), (1,1).
 fn quad_corner(i: u32) -> vec2<f32> {
-    var corners = array<vec2<f32>, 6>(
-        vec2<f32>(-1.0, -1.0), vec2<f32>(1.0, -1.0), vec2<f32>(1.0, 1.0),
-        vec2<f32>(-1.0, -1.0), vec2<f32>(1.0, 1.0), vec2<f32>(-1.0, 1.0),
-    );
-    return corners[i];
+    return vec2<f32>(f32(i & 1u) * 2.0 - 1.0, f32((i >> 1u) & 1u) * 2.0 - 1.0);
 }
 
 // Google's Turbo colour map, polynomial fit (Mikhailov 2019), x in [0, 1].
@@ -54,7 +53,7 @@ fn vs_points(
 ) -> PointOut {
     var out: PointOut;
     let keep = confidence.x < cam.confidence.x && confidence.y < cam.confidence.y;
-    let clip = cam.proj * cam.view * vec4<f32>(position, 1.0);
+    let clip = cam.view_proj * vec4<f32>(position, 1.0);
     let c = quad_corner(vi);
     // Half a point size in NDC is size/width; times w to undo the perspective divide.
     let offset = c * cam.points.x * cam.viewport.zw * clip.w;
@@ -77,7 +76,7 @@ struct LineOut {
 @vertex
 fn vs_lines(@location(0) position: vec3<f32>, @location(1) color: vec4<f32>) -> LineOut {
     var out: LineOut;
-    out.clip = cam.proj * cam.view * vec4<f32>(position, 1.0);
+    out.clip = cam.view_proj * vec4<f32>(position, 1.0);
     out.color = color;
     return out;
 }

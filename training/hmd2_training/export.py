@@ -96,7 +96,7 @@ def int8_relative_rms(path, feeds, reference):
     return float(np.sqrt(np.mean((y - reference) ** 2)) / max(np.sqrt(np.mean(reference ** 2)), 1e-12))
 
 
-def export(run, out, pc_ae_run=None, skeleton_json=None, name=None, seed=0):
+def export(run, out, pc_ae_run=None, skeleton_json=None, name=None, seed=0, steps=None, guidance=1.0, temperature=1.0):
     run, out = pathlib.Path(run), pathlib.Path(out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "golden").mkdir(exist_ok=True)
@@ -205,7 +205,10 @@ def export(run, out, pc_ae_run=None, skeleton_json=None, name=None, seed=0):
         "normalization": {"where": "inside the graphs", **{k: v.tolist() for k, v in stats.items()}},
         "graphs": graphs,
         "conditions": {"pc": bool(mc.pc_dim) and cfg.kind == "diffusion", "image": bool(mc.image_dim)},
-        "defaults": {"steps": cfg.diffusion.sample_steps, "eta": 0.0, "latency": 10},
+        # Sampling defaults of the engine; steps/guidance/temperature are chosen on the validation
+        # split (see the model card), the golden DDIM run below always uses plain sampling.
+        "defaults": {"steps": steps or cfg.diffusion.sample_steps, "eta": 0.0, "latency": 10,
+                     "guidance": guidance, "temperature": temperature},
         "schedule": None if cfg.kind in ("regressor", "motion_autoencoder") else {
             "type": "cosine", "train_steps": cfg.diffusion.train_steps, "s": cfg.diffusion.cosine_s,
             "timesteps": "round(linspace(N-1, 0, S))",
@@ -229,10 +232,13 @@ def main():
     p.add_argument("--pc-ae")
     p.add_argument("--skeleton", help="skeleton.json of the training tensors (default: <data>/train/skeleton.json)")
     p.add_argument("--name")
+    p.add_argument("--steps", type=int, help="default DDIM steps S (default: the training config's)")
+    p.add_argument("--guidance", type=float, default=1.0, help="default classifier-free guidance weight on the PC")
+    p.add_argument("--temperature", type=float, default=1.0, help="default initial-noise scale")
     a = p.parse_args()
     cfg, _ = load_run(pathlib.Path(a.run))
     skel = a.skeleton or str(pathlib.Path(cfg.data) / "train" / "skeleton.json")
-    export(a.run, a.out, a.pc_ae, skel, a.name)
+    export(a.run, a.out, a.pc_ae, skel, a.name, steps=a.steps, guidance=a.guidance, temperature=a.temperature)
 
 
 if __name__ == "__main__":

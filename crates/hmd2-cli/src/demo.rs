@@ -54,6 +54,8 @@ pub fn run(a: &DemoArgs) -> Result<()> {
         latency: hmd2_infer::sampler::DEFAULT_OFFLINE_LATENCY,
         steps: None,
         eta: None,
+        guidance: None,
+        temperature: None,
         samples: 1,
         seed: 0,
         precision: "auto".into(),

@@ -29,6 +29,12 @@ pub struct InferArgs {
     /// DDIM η (default: the package's, usually 0).
     #[arg(long)]
     pub eta: Option<f64>,
+    /// Classifier-free guidance weight on the PC condition (default: the package's, usually 1).
+    #[arg(long)]
+    pub guidance: Option<f32>,
+    /// Initial-noise scale of the diffusion sampler (default: the package's, usually 1).
+    #[arg(long)]
+    pub temperature: Option<f32>,
     /// Number of samples K (diversity); sample k>0 of FILE.glb goes to FILE_sample<k>.glb.
     #[arg(long, default_value_t = 1)]
     pub samples: usize,
@@ -151,6 +157,8 @@ pub(crate) fn run_offline(a: &InferArgs, model: &Path) -> Result<Inferred> {
         eta: a.eta,
         samples: a.samples,
         use_pc: !a.no_pc,
+        guidance: a.guidance,
+        temperature: a.temperature,
         ..Default::default()
     };
     let mut engine = Engine::new(package.clone(), &options)?;

@@ -32,6 +32,13 @@ pub struct EngineOptions {
     pub samples: usize,
     /// Use the PC condition when the package has one (false: always the null feature).
     pub use_pc: bool,
+    /// Classifier-free guidance weight w on the PC condition (`None`: the manifest's
+    /// `defaults.guidance`, 1 when absent): x̂0 = x̂0(∅) + w·(x̂0(pc) − x̂0(∅)). w = 1 is plain
+    /// conditional sampling (one denoiser call per step); w ≠ 1 costs a second call per step.
+    pub guidance: Option<f32>,
+    /// Scale of the initial noise x_T (`None`: the manifest's `defaults.temperature`, 1 when
+    /// absent). Below 1 trades diversity for lower position error; 1 is the model's distribution.
+    pub temperature: Option<f32>,
     pub session: SessionConfig,
 }
 
@@ -43,6 +50,8 @@ impl Default for EngineOptions {
             eta: None,
             samples: 1,
             use_pc: true,
+            guidance: None,
+            temperature: None,
             session: SessionConfig::default(),
         }
     }
@@ -90,9 +99,13 @@ pub struct Engine {
     samples: usize,
     steps: usize,
     use_pc: bool,
+    guidance: f32,
+    temperature: f32,
     session: SessionConfig,
     x: Vec<f32>,
     x0: Vec<f32>,
+    /// x̂0 of the unconditional call (classifier-free guidance only; empty otherwise).
+    x0_uncond: Vec<f32>,
     noise: Vec<f32>,
     timings: Timings,
 }
@@ -131,15 +144,26 @@ impl Engine {
         let pc_encoder =
             if package.pc_dim() > 0 { Some(PcEncoderSession::new(&package, &options.session)?) } else { None };
         let n = options.samples * package.window() * package.motion_dim();
+        let guidance = options.guidance.unwrap_or(m.defaults.guidance);
+        let temperature = options.temperature.unwrap_or(m.defaults.temperature);
+        if !(guidance.is_finite() && temperature.is_finite() && temperature >= 0.0) {
+            return Err(InferError::InvalidInput(format!(
+                "guidance {guidance} must be finite and temperature {temperature} finite and ≥ 0"
+            )));
+        }
+        let guided = guidance != 1.0 && package.pc_dim() > 0 && options.use_pc;
         Ok(Self {
             model,
             pc_encoder,
             samples: options.samples,
             steps,
             use_pc: options.use_pc,
+            guidance,
+            temperature,
             session: options.session,
             x: vec![0.0; n],
             x0: vec![0.0; n],
+            x0_uncond: if guided { vec![0.0; n] } else { Vec::new() },
             noise: vec![0.0; n],
             timings: Timings::default(),
             package,
@@ -162,6 +186,16 @@ impl Engine {
     /// DDIM steps S (1 for a regressor).
     pub fn steps(&self) -> usize {
         self.steps
+    }
+
+    /// The classifier-free guidance weight in use (1: none).
+    pub fn guidance(&self) -> f32 {
+        self.guidance
+    }
+
+    /// The initial-noise scale in use (1: the model's distribution).
+    pub fn temperature(&self) -> f32 {
+        self.temperature
     }
 
     pub fn window(&self) -> usize {
@@ -267,14 +301,28 @@ impl Engine {
                 let ts = Instant::now();
                 for (r, x) in rngs.iter_mut().zip(self.x.chunks_exact_mut(row)) {
                     fill_normal(r, x);
+                    if self.temperature != 1.0 {
+                        x.iter_mut().for_each(|v| *v *= self.temperature);
+                    }
                 }
+                let guided = pc.is_some() && !self.x0_uncond.is_empty();
                 let mut sched_time = ts.elapsed();
                 for i in 0..schedule.len() {
                     let c = *schedule.step_coefficients(i);
                     let t0 = Instant::now();
                     denoiser.step(&self.x, c.t as f32, &mut self.x0)?;
-                    self.timings.denoiser += t0.elapsed();
                     self.timings.denoiser_calls += 1;
+                    if guided {
+                        denoiser.set_pc_keep(false)?;
+                        denoiser.step(&self.x, c.t as f32, &mut self.x0_uncond)?;
+                        denoiser.set_pc_keep(true)?;
+                        self.timings.denoiser_calls += 1;
+                        let w = self.guidance;
+                        for (x0, u) in self.x0.iter_mut().zip(&self.x0_uncond) {
+                            *x0 = u + w * (*x0 - u);
+                        }
+                    }
+                    self.timings.denoiser += t0.elapsed();
                     let ts = Instant::now();
                     if let Some((kv, n)) = known {
                         for (x0, kn) in self.x0.chunks_exact_mut(row).zip(kv.chunks_exact(row)) {

@@ -84,6 +84,16 @@ pub struct Defaults {
     /// `"fp32"` (default when absent) or `"int8"` (needs the `denoiser_int8` graph).
     #[serde(default)]
     pub precision: Option<String>,
+    /// Classifier-free guidance weight on the PC condition (1 = none; see `EngineOptions`).
+    #[serde(default = "one")]
+    pub guidance: f32,
+    /// Scale of the initial noise (1 = the model's distribution; see `EngineOptions`).
+    #[serde(default = "one")]
+    pub temperature: f32,
+}
+
+fn one() -> f32 {
+    1.0
 }
 
 /// `manifest.schedule`.

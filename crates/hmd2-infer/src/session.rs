@@ -149,6 +149,17 @@ impl DenoiserSession {
         Ok(())
     }
 
+    /// Sets `pc_keep` of every row without touching the other conditions (classifier-free
+    /// guidance alternates it between the conditional and the unconditional call). No-op for a
+    /// package without the PC condition.
+    pub fn set_pc_keep(&mut self, keep: bool) -> Result<()> {
+        if let Some(keep_t) = self.pc_keep.as_mut() {
+            keep_t.extract_tensor_mut().1.fill(if keep { 1.0 } else { 0.0 });
+            self.binding.bind_input("pc_keep", &*keep_t).map_err(InferError::ort("binding pc_keep"))?;
+        }
+        Ok(())
+    }
+
     /// Like [`Self::set_conditions`] with one row per batch element (`head` `[B, T, 18]`, `pc`
     /// `[B, T, P]`, `pc_keep` `[B]`), for golden tests and batched callers.
     pub fn set_conditions_batched(&mut self, head: &[f32], pc: Option<&[f32]>, pc_keep: &[f32]) -> Result<()> {

@@ -421,3 +421,35 @@ fn eta_and_regressor_packages() {
     assert_eq!(r.motions[0].frames(), 120);
     assert!(!r.used_pc);
 }
+
+#[test]
+fn guidance_zero_is_the_unconditional_model_and_temperature_zero_removes_diversity() {
+    use hmd2_infer::{Engine, EngineOptions};
+    let (poses, points) = walk(120, 14);
+    let input = OfflineInput { T_world_head: &poses, points: Some(&points), image: None, offsets: None };
+    let run = |o: EngineOptions| {
+        let mut e = Engine::new(tiny(), &EngineOptions { samples: 2, ..o }).unwrap();
+        let out = sample_sequence(&mut e, &input, &OfflineOptions { latency: 30, seed: 3 }, |_, _| {}).unwrap();
+        (out.motions, e.timings().denoiser_calls)
+    };
+    let (plain, plain_calls) = run(EngineOptions::default());
+    let (no_pc, _) = run(EngineOptions { use_pc: false, ..Default::default() });
+    let (w0, w0_calls) = run(EngineOptions { guidance: Some(0.0), ..Default::default() });
+    let (w1, _) = run(EngineOptions { guidance: Some(1.0), ..Default::default() });
+    let (w3, _) = run(EngineOptions { guidance: Some(3.0), ..Default::default() });
+    let max_diff = |a: &[hmd2_core::Motion], b: &[hmd2_core::Motion]| {
+        a.iter()
+            .zip(b)
+            .flat_map(|(x, y)| x.local_rotations.iter().zip(&y.local_rotations).map(|(p, q)| (*p - *q).length()))
+            .fold(0.0f32, f32::max)
+    };
+    assert_eq!(max_diff(&plain, &w1), 0.0, "w = 1 is plain conditional sampling");
+    assert!(max_diff(&w0, &no_pc) < 1e-4, "w = 0 is the unconditional model: {}", max_diff(&w0, &no_pc));
+    assert!(max_diff(&plain, &no_pc) > 1e-3, "the PC condition changes the tiny model's output");
+    assert!(max_diff(&w3, &plain) > 1e-3, "w = 3 extrapolates away from w = 1");
+    assert_eq!(w0_calls, 2 * plain_calls, "guidance costs a second denoiser call per step");
+
+    let (cold, _) = run(EngineOptions { temperature: Some(0.0), ..Default::default() });
+    assert_eq!(max_diff(&cold[..1], &cold[1..]), 0.0, "τ = 0 with η = 0: every sample is the same");
+    assert!(max_diff(&plain[..1], &plain[1..]) > 1e-3, "τ = 1: samples differ");
+}

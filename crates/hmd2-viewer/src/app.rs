@@ -70,6 +70,8 @@ pub struct ViewerApp {
     motion_text: String,
     export_text: String,
     voxel_cache: Option<(usize, Box<VoxelGrid>)>,
+    /// One line about the model package in the model field (or why it cannot be used).
+    model_info: String,
     /// Whether a wgpu render state was available (false: the 3D view says so instead of drawing).
     has_wgpu: bool,
 }
@@ -105,8 +107,10 @@ impl ViewerApp {
             motion_text: String::new(),
             export_text: String::new(),
             voxel_cache: None,
+            model_info: String::new(),
             has_wgpu: render_state.is_some(),
         };
+        app.check_model();
         if let Some(seq) = &options.sequence {
             app.open_sequence(seq);
         }
@@ -151,6 +155,32 @@ impl ViewerApp {
             }
             Err(e) => self.errors.push(format!("cannot open the motion: {e}")),
         }
+    }
+
+    /// Reads the manifest of the package in the model field into [`Self::model_info`].
+    pub fn check_model(&mut self) {
+        let path = PathBuf::from(self.model_text.trim());
+        self.model_info = if self.model_text.trim().is_empty() {
+            "no model package (models/ has none): load a motion file instead".into()
+        } else {
+            match hmd2_infer::ModelPackage::open(&path) {
+                Ok(p) => {
+                    let m = &p.manifest;
+                    format!(
+                        "{} ({}): T = {} at {} Hz, {} joints, default h = {}, S = {}, points: {}",
+                        m.name,
+                        m.kind,
+                        m.window,
+                        m.fps,
+                        m.motion_dim / 6,
+                        m.defaults.latency,
+                        m.defaults.steps,
+                        if m.conditions.pc { "yes" } else { "no" }
+                    )
+                }
+                Err(e) => format!("not usable: {e}"),
+            }
+        };
     }
 
     /// Starts generating with [`Self::request`] in the background.
@@ -398,8 +428,11 @@ impl ViewerApp {
         ui.label(RichText::new("Generate").strong());
         ui.horizontal(|ui| {
             let label = ui.label("Model");
-            ui.text_edit_singleline(&mut self.model_text).labelled_by(label.id);
+            if ui.text_edit_singleline(&mut self.model_text).labelled_by(label.id).lost_focus() {
+                self.check_model();
+            }
         });
+        ui.label(RichText::new(&self.model_info).small());
         ui.add(egui::Slider::new(&mut self.request.latency, 1..=240).text("latency h (frames)"));
         let mut steps = self.request.steps.unwrap_or(0);
         ui.add(egui::Slider::new(&mut steps, 0..=50).text("DDIM steps (0: package default)"));

@@ -77,6 +77,7 @@ pub struct FrameParams {
 #[repr(C)]
 #[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
 struct CameraUniform {
+    view_proj: [[f32; 4]; 4],
     view: [[f32; 4]; 4],
     proj: [[f32; 4]; 4],
     viewport: [f32; 4],
@@ -233,7 +234,7 @@ impl SceneRenderer {
                 step_mode: wgpu::VertexStepMode::Instance,
                 attributes: &wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x2],
             },
-            wgpu::PrimitiveTopology::TriangleList,
+            wgpu::PrimitiveTopology::TriangleStrip,
             None,
         );
         let lines_pipeline = pipeline(
@@ -257,7 +258,7 @@ impl SceneRenderer {
                 step_mode: wgpu::VertexStepMode::Instance,
                 attributes: &wgpu::vertex_attr_array![0 => Float32x4, 1 => Unorm8x4],
             },
-            wgpu::PrimitiveTopology::TriangleList,
+            wgpu::PrimitiveTopology::TriangleStrip,
             None,
         );
         let blit = blit_format.map(|format| Blit::new(device, format));
@@ -340,6 +341,7 @@ impl SceneRenderer {
         let Some(target) = &self.target else { return };
         let [w, h] = target.size;
         let uniform = CameraUniform {
+            view_proj: (params.proj * params.view).to_cols_array_2d(),
             view: params.view.to_cols_array_2d(),
             proj: params.proj.to_cols_array_2d(),
             viewport: [w as f32, h as f32, 1.0 / w as f32, 1.0 / h as f32],
@@ -374,7 +376,7 @@ impl SceneRenderer {
         if let (Some(points), true) = (&self.points, params.point_size_px > 0.0) {
             pass.set_pipeline(&self.points_pipeline);
             pass.set_vertex_buffer(0, points.slice(..));
-            pass.draw(0..6, 0..self.point_count);
+            pass.draw(0..4, 0..self.point_count);
         }
         if let (Some(lines), n @ 1..) = (&self.lines.buffer, self.lines.count) {
             pass.set_pipeline(&self.lines_pipeline);
@@ -384,7 +386,7 @@ impl SceneRenderer {
         if let (Some(discs), n @ 1..) = (&self.discs.buffer, self.discs.count) {
             pass.set_pipeline(&self.discs_pipeline);
             pass.set_vertex_buffer(0, discs.slice(..));
-            pass.draw(0..6, 0..n);
+            pass.draw(0..4, 0..n);
         }
     }
 
@@ -468,6 +470,7 @@ impl SceneRenderer {
 impl CameraUniform {
     fn zeroed_identity() -> Self {
         Self {
+            view_proj: Mat4::IDENTITY.to_cols_array_2d(),
             view: Mat4::IDENTITY.to_cols_array_2d(),
             proj: Mat4::IDENTITY.to_cols_array_2d(),
             viewport: [1.0; 4],

@@ -56,6 +56,12 @@ pub struct EvalArgs {
     /// Denoiser precision: auto (each package's default), fp32 or int8.
     #[arg(long, default_value = "auto")]
     precision: String,
+    /// Classifier-free guidance weight on the PC condition (default: each package's).
+    #[arg(long)]
+    guidance: Option<f32>,
+    /// Initial-noise scale of the diffusion sampler (default: each package's).
+    #[arg(long)]
+    temperature: Option<f32>,
     /// Evaluate only the first N sequences of the split (sorted by name).
     #[arg(long)]
     limit: Option<usize>,
@@ -180,6 +186,8 @@ pub struct ModelRun {
     pub samples: usize,
     pub latency: usize,
     pub steps: usize,
+    pub guidance: f32,
+    pub temperature: f32,
     pub stats: Vec<Vec<SeqStats>>, // [sample][sequence]
     pub features: Vec<Vec<f32>>,   // [sample] rows of dim
     pub ms_per_frame: f64,
@@ -190,11 +198,10 @@ pub struct ModelRun {
 #[allow(clippy::too_many_arguments)]
 fn run_model(
     dir: &Path,
-    precision: hmd2_infer::Precision,
+    options: &EngineOptions,
     seqs: &[EvalSequence],
     samples: usize,
     latency: usize,
-    steps: Option<usize>,
     encoder: &mut Option<features::MotionEncoder>,
     progress: &indicatif::ProgressBar,
 ) -> anyhow::Result<ModelRun> {
@@ -202,7 +209,7 @@ fn run_model(
     let kind = package.kind;
     let name = package.manifest.name.clone();
     let k = if kind == ModelKind::Regressor { 1 } else { samples };
-    let mut engine = Engine::new(package, &EngineOptions { samples: k, steps, precision, ..Default::default() })?;
+    let mut engine = Engine::new(package, &EngineOptions { samples: k, ..options.clone() })?;
     let names: Vec<String> = engine.skeleton().joints.iter().map(|j| j.name.clone()).collect();
     let t0 = Instant::now();
     let mut stats = vec![Vec::new(); k];
@@ -238,6 +245,8 @@ fn run_model(
         samples: k,
         latency: used_latency,
         steps: engine.steps(),
+        guidance: engine.guidance(),
+        temperature: engine.temperature(),
         stats,
         features: feats,
         ms_per_frame: t0.elapsed().as_secs_f64() * 1e3 / frames.max(1) as f64,
@@ -282,6 +291,13 @@ fn split_names(args: &EvalArgs) -> anyhow::Result<(PathBuf, Vec<String>)> {
 
 pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
     let precision: hmd2_infer::Precision = args.precision.parse()?;
+    let base = EngineOptions {
+        precision,
+        steps: args.steps,
+        guidance: args.guidance,
+        temperature: args.temperature,
+        ..Default::default()
+    };
     let (seq_dir, mut names) = split_names(args)?;
     names.sort();
     if let Some(n) = args.limit {
@@ -319,9 +335,12 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
     let mut runs = Vec::new();
     for m in &args.models {
         let bar = indicatif::ProgressBar::new(seqs.len() as u64).with_message(m.display().to_string());
-        let r = run_model(m, precision, &seqs, args.samples, args.latency, args.steps, &mut encoder, &bar)?;
+        let r = run_model(m, &base, &seqs, args.samples, args.latency, &mut encoder, &bar)?;
         bar.finish_and_clear();
-        println!("{}: {} samples, h = {}, S = {}, {:.1} s", r.name, r.samples, r.latency, r.steps, r.seconds);
+        println!(
+            "{}: {} samples, h = {}, S = {}, w = {}, τ = {}, {:.1} s",
+            r.name, r.samples, r.latency, r.steps, r.guidance, r.temperature, r.seconds
+        );
         runs.push(r);
     }
     let dim = encoder.as_ref().map_or(0, |e| e.dim);
@@ -338,14 +357,22 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
             let mut lat = Vec::new();
             for h in [5usize, 10, 30, 60, 120, 180] {
                 let bar = indicatif::ProgressBar::new(sub.len() as u64).with_message(format!("h = {h}"));
-                let r = run_model(m, precision, sub, args.sweep_samples, h, args.steps, &mut encoder, &bar)?;
+                let r = run_model(m, &base, sub, args.sweep_samples, h, &mut encoder, &bar)?;
                 bar.finish_and_clear();
                 lat.push(report::sweep_point("latency", h, &r, &gt_features, dim));
             }
             let mut st = Vec::new();
             for s in [2usize, 3, 5, 10, 20, 40] {
                 let bar = indicatif::ProgressBar::new(sub.len() as u64).with_message(format!("S = {s}"));
-                let r = run_model(m, precision, sub, args.sweep_samples, args.latency, Some(s), &mut encoder, &bar)?;
+                let r = run_model(
+                    m,
+                    &EngineOptions { steps: Some(s), ..base.clone() },
+                    sub,
+                    args.sweep_samples,
+                    args.latency,
+                    &mut encoder,
+                    &bar,
+                )?;
                 bar.finish_and_clear();
                 st.push(report::sweep_point("steps", s, &r, &gt_features, dim));
             }

@@ -42,6 +42,10 @@ pub struct ModelReport {
     pub samples: usize,
     pub latency: usize,
     pub steps: usize,
+    /// Classifier-free guidance weight on the PC condition (1: none).
+    pub guidance: f32,
+    /// Initial-noise scale of the sampler (1: the model's distribution).
+    pub temperature: f32,
     pub overall: Metrics,
     pub per_content: BTreeMap<String, Metrics>,
     pub per_style: BTreeMap<String, Metrics>,
@@ -200,6 +204,8 @@ pub fn build(
                 samples: r.samples,
                 latency: r.latency,
                 steps: r.steps,
+                guidance: r.guidance,
+                temperature: r.temperature,
                 overall,
                 per_content: per(&by_content),
                 per_style: per(&by_style),
@@ -268,23 +274,25 @@ pub fn write(dir: &Path, r: &Report) -> anyhow::Result<()> {
         "foot_floor_median_cm",
         "ms_per_frame",
     ];
-    writeln!(md, "| model | K | h | S | MPJPE ↓ | Hand PE ↓ | Upper PE ↓ | Lower PE ↓ | FID ↓ | Diversity → | Foot sliding → | Floor pen. ↓ | Foot–floor median ↓ | ms/frame |")?;
-    writeln!(md, "|---|---|---|---|{}", "---|".repeat(cols.len()))?;
+    writeln!(md, "| model | K | h | S | w | τ | MPJPE ↓ | Hand PE ↓ | Upper PE ↓ | Lower PE ↓ | FID ↓ | Diversity → | Foot sliding → | Floor pen. ↓ | Foot–floor median ↓ | ms/frame |")?;
+    writeln!(md, "|---|---|---|---|---|---|{}", "---|".repeat(cols.len()))?;
     for m in &r.models {
         let cells: Vec<String> = cols.iter().map(|k| cell(&m.overall, k)).collect();
         writeln!(
             md,
-            "| {} ({}) | {} | {} | {} | {} |",
+            "| {} ({}) | {} | {} | {} | {} | {} | {} |",
             m.name,
             m.kind,
             m.samples,
             m.latency,
             m.steps,
+            m.guidance,
+            m.temperature,
             cells.join(" | ")
         )?;
     }
     let gt: Vec<String> = cols.iter().map(|k| cell(&r.ground_truth, k)).collect();
-    writeln!(md, "| ground truth | | | | {} |", gt.join(" | "))?;
+    writeln!(md, "| ground truth | | | | | | {} |", gt.join(" | "))?;
     writeln!(md, "\n## Top 5 % (mean over sequences of the 95th percentile)\n")?;
     writeln!(md, "| model | MPJPE | Upper PE | Lower PE |\n|---|---|---|---|")?;
     for m in &r.models {
