@@ -1,7 +1,7 @@
 //! `hmd2-viewer [SEQ] [--model DIR] [--motion FILE]`: the desktop replay window, or with
 //! `--screenshot OUT.png --frame N [--size WxH]` one frame rendered headless to a PNG.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
 use clap::Parser;
@@ -47,7 +47,7 @@ fn parse_size(s: &str) -> Result<[u32; 2]> {
     Ok([w, h])
 }
 
-fn screenshot(a: &Args, out: &PathBuf) -> Result<()> {
+fn screenshot(a: &Args, out: &Path) -> Result<()> {
     let seq = a.sequence.as_ref().context("--screenshot needs a sequence")?;
     let size = parse_size(&a.size)?;
     let rec = Recording::load(seq).with_context(|| format!("opening {}", seq.display()))?;

@@ -45,7 +45,7 @@ pub fn fixture_sequence(dir: &Path) -> Option<PathBuf> {
     let centre = positions.iter().fold(Vec3::ZERO, |a, p| a + *p) / positions.len() as f32;
     let mut points = PointCloud::default();
     let mut push = |p: Vec3, i: usize| {
-        let noisy = i % 7 == 0;
+        let noisy = i.is_multiple_of(7);
         points.positions.push(p);
         points.inv_dist_std.push(if noisy { 0.01 } else { 0.0004 });
         points.dist_std.push(if noisy { 0.2 } else { 0.01 });
