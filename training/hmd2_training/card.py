@@ -44,9 +44,11 @@ def write(package, run, report, machine, notes=""):
               "## Training", "",
               f"`python -m hmd2_training.train --kind {cfg['kind']} --data ../data/bandai/tensors --out {run} "
               f"--width {mc['width']} --layers {mc['layers']} --heads {mc['heads']} --lr {cfg['lr']} "
-              f"--max-minutes {cfg['max_minutes']:g}`  ",
+              f"--max-minutes {cfg['max_minutes']:g}"
+              + (f" --decay-from-minutes {cfg['decay_from_minutes']:g}" if cfg.get("decay_from_minutes", -1) >= 0 else "")
+              + "` (resumed across sessions from `ckpt.pt`; `--max-minutes` counts the time already spent)  ",
               f"{last.get('step', 0)} steps of batch {cfg['batch']} in {last.get('minutes', 0):.1f} min on {machine}, "
-              f"one thread, sharing the machine with other jobs. Final train loss {last.get('loss', float('nan')):.4g}"
+              f"one thread, sharing the machine with other jobs (two trainings and builds on 2 cores). Final train loss {last.get('loss', float('nan')):.4g}"
               + (f", last validation loss {vals[-1]['val_loss']:.4g} (step {vals[-1]['step']})." if vals else "."),
               "", "This is a **short CPU run**: the model is far from converged; expect the numbers below to improve "
               "with a longer run (the training resumes from `ckpt.pt`).", ""]
