@@ -135,7 +135,8 @@ impl ViewerApp {
                 self.voxel_cache = None;
                 self.bodies.clear();
                 self.bodies_source.clear();
-                self.export_text = rec.root.join("hmd2-viewer-export.glb").display().to_string();
+                // The working directory, not the sequence folder: recordings are often read-only data.
+                self.export_text = format!("{}-body.glb", rec.name);
                 self.status = format!("opened {}", rec.name);
                 self.recording = Some(rec);
             }
