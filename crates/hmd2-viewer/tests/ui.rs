@@ -97,3 +97,31 @@ fn an_unreadable_sequence_is_an_error_in_the_ui_not_a_crash() {
     assert!(errors[1].contains("missing.glb"), "{errors:?}");
     h.get_by_label_contains("cannot open the sequence");
 }
+
+#[test]
+fn a_package_that_cannot_generate_is_an_error_in_the_ui() {
+    let dir = tempfile::tempdir().unwrap();
+    let Some(seq) = common::fixture_sequence(dir.path()) else {
+        return eprintln!("no ../shared data: skipped");
+    };
+    // The motion encoder (the FID feature space) is a package but not a body model.
+    let encoder = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/motion-encoder");
+    let mut h = Harness::builder().with_size([1000.0, 700.0]).build_eframe(move |cc| {
+        ViewerApp::new(
+            cc.wgpu_render_state.as_ref(),
+            ViewerOptions { sequence: Some(seq), model: Some(encoder), ..Default::default() },
+        )
+    });
+    for _ in 0..200 {
+        h.run_steps(1);
+        if !h.state().generating() {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    assert!(!h.state().generating());
+    let errors = h.state().errors.clone();
+    assert!(errors.iter().any(|e| e.contains("generation failed") && e.contains("motion-encoder")), "{errors:?}");
+    assert!(h.state().bodies.is_empty());
+    h.get_by_label_contains("generation failed");
+}
