@@ -44,11 +44,12 @@ fn room(points: usize) -> Recording {
     let filtered: Vec<Vec3> =
         pts.iter().filter(|p| p.confidence[1] < 0.05).map(|p| Vec3::from_array(p.position)).collect();
     Recording {
+        id: Recording::new_id(),
         name: format!("room-{points}"),
         root: std::path::PathBuf::from("synthetic"),
         times_s: (0..frames).map(|f| f as f64 / 60.0).collect(),
         T_world_head,
-        points: pts,
+        points: std::sync::Arc::new(pts),
         floor_z: 0.0,
         ground_truth: None,
         scene_index: hmd2_voxel::SceneIndex::new(&filtered).ok(),

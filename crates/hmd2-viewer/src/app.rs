@@ -46,9 +46,6 @@ pub const SPEEDS: &[f32] = &[0.25, 0.5, 1.0, 2.0, 4.0];
 /// The viewer's state.
 pub struct ViewerApp {
     pub recording: Option<Recording>,
-    /// Bumped when the recording changes, so the renderer re-uploads the points.
-    points_generation: u64,
-    points: Arc<Vec<PointVertex>>,
     /// The shown bodies (samples) and where they came from.
     pub bodies: Vec<Body>,
     pub bodies_source: String,
@@ -86,8 +83,6 @@ impl ViewerApp {
         let model = options.model.clone().or_else(|| hmd2_infer::package::default_model().ok().flatten());
         let mut app = Self {
             recording: None,
-            points_generation: 0,
-            points: Arc::new(Vec::new()),
             bodies: Vec::new(),
             bodies_source: String::new(),
             settings: ViewSettings::default(),
@@ -127,8 +122,6 @@ impl ViewerApp {
         self.sequence_text = path.display().to_string();
         match Recording::load(path) {
             Ok(rec) => {
-                self.points = Arc::new(rec.points.clone());
-                self.points_generation += 1;
                 self.camera = OrbitCamera::framing(&rec.T_world_head[0]);
                 self.frame = 0;
                 self.play_clock_s = 0.0;
@@ -575,13 +568,7 @@ impl ViewerApp {
         let size = [(rect.width() * ppp).round().max(1.0) as u32, (rect.height() * ppp).round().max(1.0) as u32];
         let draw = build_scene(rec, &self.bodies, self.frame, &self.settings, voxel_grid);
         let params = frame_params(rec, &self.camera, size, &self.settings);
-        let callback = ViewportCallback {
-            size,
-            params,
-            draw,
-            points: self.points.clone(),
-            points_generation: self.points_generation,
-        };
+        let callback = ViewportCallback { size, params, draw, points: rec.points.clone(), recording_id: rec.id };
         ui.painter().add(egui_wgpu::Callback::new_paint_callback(rect, callback));
     }
 }
@@ -592,7 +579,7 @@ struct ViewportCallback {
     params: FrameParams,
     draw: DrawList,
     points: Arc<Vec<PointVertex>>,
-    points_generation: u64,
+    recording_id: u64,
 }
 
 impl egui_wgpu::CallbackTrait for ViewportCallback {
@@ -605,7 +592,7 @@ impl egui_wgpu::CallbackTrait for ViewportCallback {
         resources: &mut egui_wgpu::CallbackResources,
     ) -> Vec<wgpu::CommandBuffer> {
         if let Some(r) = resources.get_mut::<SceneRenderer>() {
-            r.set_points(device, &self.points, self.points_generation);
+            r.set_points(device, &self.points, self.recording_id);
             r.render(device, queue, encoder, self.size, &self.params, &self.draw);
         }
         Vec::new()

@@ -16,14 +16,13 @@ use crate::scene::{build_scene, frame_params, ViewSettings};
 pub struct Headless {
     pub gpu: GpuContext,
     pub renderer: SceneRenderer,
-    points_generation: u64,
 }
 
 impl Headless {
     pub fn new() -> Result<Self> {
         let gpu = GpuContext::new()?;
         let renderer = SceneRenderer::new(gpu.device(), None);
-        Ok(Self { gpu, renderer, points_generation: 0 })
+        Ok(Self { gpu, renderer })
     }
 
     /// Renders frame `frame` of `rec` with `bodies` at `size` pixels. `camera`: `None` frames the
@@ -42,11 +41,7 @@ impl Headless {
         }
         let frame = frame.min(rec.frames() - 1);
         let camera = camera.copied().unwrap_or_else(|| OrbitCamera::framing(&rec.T_world_head[frame]));
-        // One upload per recording: a pointer-free identity is enough here (one recording per Headless).
-        if self.points_generation == 0 {
-            self.points_generation = 1;
-            self.renderer.set_points(self.gpu.device(), &rec.points, self.points_generation);
-        }
+        self.renderer.set_points(self.gpu.device(), &rec.points, rec.id);
         let voxel_grid = if settings.layers.voxels { rec.voxel_grid(frame) } else { None };
         let draw = build_scene(rec, bodies, frame, settings, voxel_grid.as_deref());
         let params = frame_params(rec, &camera, size, settings);

@@ -3,6 +3,8 @@
 //! frame. Everything the UI and the renderer read comes from here.
 
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
 
 use glam::Vec3;
 use hmd2_core::io::aria::ConfidenceFilter;
@@ -62,14 +64,17 @@ impl Body {
 /// A loaded recording.
 #[allow(non_snake_case)]
 pub struct Recording {
+    /// Unique per loaded recording ([`Recording::new_id`]): the renderer uploads the points once per id.
+    pub id: u64,
     pub name: String,
     pub root: PathBuf,
     /// 60 Hz frame times (s from the first trajectory sample).
     pub times_s: Vec<f64>,
     /// The measured head at 60 Hz (`T_world_device · T_device_head`).
     pub T_world_head: Vec<Iso3>,
-    /// Every raw point with its uncertainties (the filter runs on the GPU).
-    pub points: Vec<PointVertex>,
+    /// Every raw point with its uncertainties (the filter runs on the GPU); shared with the
+    /// window's paint callbacks without copying.
+    pub points: Arc<Vec<PointVertex>>,
     /// The floor height (m): from the ground truth when there is one, else from the points.
     pub floor_z: f32,
     /// The ground-truth body, when the sequence has one.
@@ -110,16 +115,23 @@ impl Recording {
             .or_else(|| floor_from_points(&filtered_points, &T_world_head))
             .unwrap_or_else(|| T_world_head[0].translation.z - 1.6);
         Ok(Self {
+            id: Self::new_id(),
             name: seq.name,
             root: root.to_path_buf(),
             times_s,
             T_world_head,
-            points,
+            points: Arc::new(points),
             floor_z,
             ground_truth,
             scene_index,
             filtered_points,
         })
+    }
+
+    /// A fresh [`Recording::id`] (for recordings built in code, e.g. benchmarks).
+    pub fn new_id() -> u64 {
+        static NEXT: AtomicU64 = AtomicU64::new(1);
+        NEXT.fetch_add(1, Ordering::Relaxed)
     }
 
     /// 60 Hz frames.

@@ -278,7 +278,7 @@ impl SceneRenderer {
         }
     }
 
-    /// Uploads the scene points once per `generation` (a new recording bumps it).
+    /// Uploads the scene points once per `generation` (the recording's id); a no-op otherwise.
     pub fn set_points(&mut self, device: &wgpu::Device, points: &[PointVertex], generation: u64) {
         if generation == self.points_generation {
             return;
