@@ -182,12 +182,7 @@ fn sequence_stats(seq: &EvalSequence, pred: &[hmd2_core::glam::Vec3]) -> anyhow:
 /// features, and timing.
 pub struct ModelRun {
     pub name: String,
-    pub kind: String,
-    pub samples: usize,
-    pub latency: usize,
-    pub steps: usize,
-    pub guidance: f32,
-    pub temperature: f32,
+    pub settings: report::RunSettings,
     pub stats: Vec<Vec<SeqStats>>, // [sample][sequence]
     pub features: Vec<Vec<f32>>,   // [sample] rows of dim
     pub ms_per_frame: f64,
@@ -241,12 +236,14 @@ fn run_model(
     let t = engine.timings();
     Ok(ModelRun {
         name,
-        kind: format!("{kind:?}").to_lowercase(),
-        samples: k,
-        latency: used_latency,
-        steps: engine.steps(),
-        guidance: engine.guidance(),
-        temperature: engine.temperature(),
+        settings: report::RunSettings {
+            kind: format!("{kind:?}").to_lowercase(),
+            samples: k,
+            latency: used_latency,
+            steps: engine.steps(),
+            guidance: engine.guidance(),
+            temperature: engine.temperature(),
+        },
         stats,
         features: feats,
         ms_per_frame: t0.elapsed().as_secs_f64() * 1e3 / frames.max(1) as f64,
@@ -339,7 +336,13 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
         bar.finish_and_clear();
         println!(
             "{}: {} samples, h = {}, S = {}, w = {}, τ = {}, {:.1} s",
-            r.name, r.samples, r.latency, r.steps, r.guidance, r.temperature, r.seconds
+            r.name,
+            r.settings.samples,
+            r.settings.latency,
+            r.settings.steps,
+            r.settings.guidance,
+            r.settings.temperature,
+            r.seconds
         );
         runs.push(r);
     }

@@ -35,9 +35,9 @@ impl MeanStd {
 
 pub type Metrics = BTreeMap<&'static str, MeanStd>;
 
+/// How a model was run (flattened into each model's entry of report.json).
 #[derive(Debug, Clone, Serialize)]
-pub struct ModelReport {
-    pub name: String,
+pub struct RunSettings {
     pub kind: String,
     pub samples: usize,
     pub latency: usize,
@@ -46,6 +46,13 @@ pub struct ModelReport {
     pub guidance: f32,
     /// Initial-noise scale of the sampler (1: the model's distribution).
     pub temperature: f32,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct ModelReport {
+    pub name: String,
+    #[serde(flatten)]
+    pub settings: RunSettings,
     pub overall: Metrics,
     pub per_content: BTreeMap<String, Metrics>,
     pub per_style: BTreeMap<String, Metrics>,
@@ -135,7 +142,12 @@ pub fn sweep_point(parameter: &'static str, value: usize, r: &ModelRun, gt: &[f3
     feature_metrics(&mut metrics, &r.features, gt, dim);
     metrics.insert("ms_per_frame", MeanStd { mean: r.ms_per_frame, std: 0.0 });
     metrics.insert("ms_per_denoiser_call", MeanStd { mean: r.ms_per_denoiser_call, std: 0.0 });
-    SweepPoint { parameter, value, used: if parameter == "latency" { r.latency } else { r.steps }, metrics }
+    SweepPoint {
+        parameter,
+        value,
+        used: if parameter == "latency" { r.settings.latency } else { r.settings.steps },
+        metrics,
+    }
 }
 
 fn machine() -> String {
@@ -200,12 +212,7 @@ pub fn build(
                 .collect();
             ModelReport {
                 name: r.name.clone(),
-                kind: r.kind.clone(),
-                samples: r.samples,
-                latency: r.latency,
-                steps: r.steps,
-                guidance: r.guidance,
-                temperature: r.temperature,
+                settings: r.settings.clone(),
                 overall,
                 per_content: per(&by_content),
                 per_style: per(&by_style),
@@ -282,12 +289,12 @@ pub fn write(dir: &Path, r: &Report) -> anyhow::Result<()> {
             md,
             "| {} ({}) | {} | {} | {} | {} | {} | {} |",
             m.name,
-            m.kind,
-            m.samples,
-            m.latency,
-            m.steps,
-            m.guidance,
-            m.temperature,
+            m.settings.kind,
+            m.settings.samples,
+            m.settings.latency,
+            m.settings.steps,
+            m.settings.guidance,
+            m.settings.temperature,
             cells.join(" | ")
         )?;
     }
