@@ -49,6 +49,13 @@ class TrainConfig:
     cond_drop_pc: float = 0.2   # probability of dropping the PC condition (classifier-free guidance)
     cond_drop_image: float = 0.2
     velocity_loss: float = 1.0  # weight of the frame-to-frame rotation difference loss
+    # Weight of the joint-position loss (EDGE's FK loss): the mean Euclidean error (m) of the
+    # joints relative to the head, i.e. the MPJPE of the stitched body. 0 = rotations only.
+    position_loss: float = 0.0
+    # Fraction of each diffusion batch whose timestep is drawn from [t_focus_from, N) instead of
+    # [0, N): the high-noise end, where the first DDIM step predicts x0 from (almost) pure noise.
+    t_focus: float = 0.0
+    t_focus_from: int = 900
     log_every: int = 50
     val_every: int = 200
     ckpt_every: int = 500

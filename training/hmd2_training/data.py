@@ -58,7 +58,7 @@ def normalization_stats(split: Split, max_windows: int = 4000, seed: int = 0):
 
 
 def batch(split: Split, idx, stats, need_pc: bool):
-    """Tensors for windows ``idx``: head (normalised), motion, valid, [pc (normalised)]."""
+    """Tensors for windows ``idx``: head (normalised), motion, valid, bone offsets, [pc (normalised)]."""
     idx = np.sort(np.asarray(idx))
     head = np.asarray(split.head[idx])
     if "head_mean" in stats:
@@ -67,6 +67,8 @@ def batch(split: Split, idx, stats, need_pc: bool):
         "head": torch.from_numpy(head),
         "motion": torch.from_numpy(np.array(split.motion[idx])),
         "valid": torch.from_numpy(np.asarray(split.valid[idx]).astype(np.float32)),
+        # The subject's bone vectors per window [B, J, 3] (metres), for the position loss.
+        "offsets": torch.from_numpy(split.bone_offsets[split.window_sequence[idx]].astype(np.float32)),
     }
     if need_pc:
         rows = np.asarray(split.frame_index[idx])

@@ -63,3 +63,33 @@ def forward_kinematics(parents, offsets, local_rot, root_translation):
             rot[j] = rot[p] @ local_rot[..., j, :, :]
             pos[j] = pos[p] + np.einsum("...ij,j->...i", rot[p], offsets[j])
     return np.stack(pos, axis=-2), np.stack(rot, axis=-3)
+
+
+def rot6d_to_matrix_torch(r):
+    """Torch twin of :func:`rot6d_to_matrix` (differentiable): [..., 6] -> [..., 3, 3]."""
+    import torch
+
+    a, b = r[..., 0:3], r[..., 3:6]
+    c1 = a / a.norm(dim=-1, keepdim=True).clamp(min=1e-8)
+    b = b - (c1 * b).sum(dim=-1, keepdim=True) * c1
+    c2 = b / b.norm(dim=-1, keepdim=True).clamp(min=1e-8)
+    return torch.stack([c1, c2, torch.linalg.cross(c1, c2, dim=-1)], dim=-1)
+
+
+def joint_positions_torch(parents, offsets, motion_6d):
+    """Joint positions [B, T, J, 3] from local 6D rotations [B, T, J·6] and per-window bone
+    offsets [B, J, 3], with the root at its offset (no translation): the same FK as
+    :func:`forward_kinematics`, differentiable, for the position loss."""
+    import torch
+
+    B, T = motion_6d.shape[:2]
+    R = rot6d_to_matrix_torch(motion_6d.view(B, T, len(parents), 6))
+    off = offsets[:, None, :, :, None]                     # [B, 1, J, 3, 1]
+    rot, pos = [None] * len(parents), [None] * len(parents)
+    for j, p in enumerate(parents):
+        if p < 0:
+            rot[j], pos[j] = R[:, :, j], off[:, :, j, :, 0].expand(B, T, 3)
+        else:
+            rot[j] = rot[p] @ R[:, :, j]
+            pos[j] = pos[p] + (rot[p] @ off[:, :, j])[..., 0]
+    return torch.stack(pos, dim=2)

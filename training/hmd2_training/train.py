@@ -21,6 +21,7 @@ import torch.nn.functional as F
 from . import diffusion as D
 from .config import DiffusionConfig, ModelConfig, TrainConfig
 from .data import Split, batch, normalization_stats
+from .geometry import joint_positions_torch
 from .model import Denoiser, HeadOnlyRegressor, MotionAutoencoder, PCAutoencoder
 
 
@@ -40,13 +41,23 @@ def masked_mean(x, valid):
     return (x * w).sum() / (w.sum() * x[0, 0].numel()).clamp(min=1)
 
 
-def motion_loss(pred, target, valid, velocity_weight: float, l1: bool = False):
+def motion_loss(pred, target, valid, velocity_weight: float, l1: bool = False,
+                position_weight: float = 0.0, skeleton=None, offsets=None):
+    """Rotation loss (+ frame-to-frame rotation differences) on 6D, plus, with ``position_weight``,
+    the mean Euclidean error of the FK joints relative to the head joint (m): the stitched body's
+    MPJPE, since stitching puts the head where it was measured."""
     err = (pred - target).abs() if l1 else (pred - target) ** 2
     loss = masked_mean(err, valid)
     if velocity_weight:
         dv = (pred[:, 1:] - pred[:, :-1]) - (target[:, 1:] - target[:, :-1])
         dv = dv.abs() if l1 else dv ** 2
         loss = loss + velocity_weight * masked_mean(dv, valid[:, 1:] * valid[:, :-1])
+    if position_weight:
+        parents, head = skeleton["parents"], skeleton["groups"]["head"]
+        p = joint_positions_torch(parents, offsets, pred)
+        q = joint_positions_torch(parents, offsets, target)
+        d = (p - p[:, :, head:head + 1]) - (q - q[:, :, head:head + 1])
+        loss = loss + position_weight * masked_mean((d.square().sum(-1) + 1e-8).sqrt(), valid)
     return loss
 
 
@@ -105,14 +116,19 @@ def train(cfg: TrainConfig, pc_ae_dir=None):
         if cfg.kind == "motion_autoencoder":
             return motion_loss(model(b["motion"]), b["motion"], b["valid"], 0.0)
         if cfg.kind == "regressor":
-            return motion_loss(model(b["head"]), b["motion"], b["valid"], cfg.velocity_loss, l1=True)
-        t = torch.from_numpy(rng.integers(0, cfg.diffusion.train_steps, size=B))
+            return motion_loss(model(b["head"]), b["motion"], b["valid"], cfg.velocity_loss, l1=True,
+                               position_weight=cfg.position_loss, skeleton=split.skeleton, offsets=b["offsets"])
+        t = rng.integers(0, cfg.diffusion.train_steps, size=B)
+        focus = rng.random(B) < cfg.t_focus
+        t[focus] = rng.integers(cfg.t_focus_from, cfg.diffusion.train_steps, size=int(focus.sum()))
+        t = torch.from_numpy(t)
         noise = torch.randn_like(b["motion"])
         x_t = D.q_sample(b["motion"], t, alphas, noise)
         keep_pc = torch.from_numpy((rng.random(B) >= (cfg.cond_drop_pc if train_mode else 0)).astype(np.float32))
         pc = b.get("pc", torch.zeros(B, T, 0))
         x0 = model(x_t, t.float(), b["head"], pc, keep_pc, torch.zeros(B, T, 0), torch.zeros(B))
-        return motion_loss(x0, b["motion"], b["valid"], cfg.velocity_loss)
+        return motion_loss(x0, b["motion"], b["valid"], cfg.velocity_loss,
+                           position_weight=cfg.position_loss, skeleton=split.skeleton, offsets=b["offsets"])
 
     def lr_at(minutes: float) -> float:
         # Time-based, not step-based: on a shared CPU the steps a budget buys are unknown in advance.

@@ -3,6 +3,7 @@ import json
 import pathlib
 
 import numpy as np
+import pytest
 
 from hmd2_training import geometry as g
 
@@ -59,6 +60,19 @@ def test_forward_kinematics_and_stitching():
         delta = stitched[0] - np.array(f["fk_positions"])[0]
         np.testing.assert_allclose(np.array(f["fk_positions"])[:head] + delta, stitched[:head], atol=2e-5)
 
+
+
+def test_torch_joint_positions_match_the_engine_fk():
+    # The position loss's FK (torch) against the engine's stitched bodies: equal relative to the head.
+    torch = pytest.importorskip("torch")
+    k = load("kinematics")
+    parents, offsets = k["skeleton"]["parents"], np.array(k["skeleton"]["offsets"])
+    head = k["skeleton"]["names"].index("Head")
+    for f in k["frames"]:
+        r6 = g.matrix_to_rot6d(g.quat_xyzw_to_matrix(np.array(f["local_xyzw"])))
+        pos = g.joint_positions_torch(parents, torch.tensor(offsets)[None], torch.tensor(r6).reshape(1, 1, -1))[0, 0]
+        stitched = np.array(f["stitched_positions"])
+        np.testing.assert_allclose((pos - pos[head]).numpy(), stitched - stitched[head], atol=5e-5)
 
 def test_head_features_definition():
     k = load("features")
