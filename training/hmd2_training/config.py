@@ -59,6 +59,7 @@ class TrainConfig:
     log_every: int = 50
     val_every: int = 200
     ckpt_every: int = 500
+    snapshot_every: int = 0     # > 0: also keep the weights every N steps in <out>/snapshots/<step>.pt
     seed: int = 0
     threads: int = 1
     model: ModelConfig = field(default_factory=ModelConfig)

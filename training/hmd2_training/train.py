@@ -161,6 +161,10 @@ def train(cfg: TrainConfig, pc_ae_dir=None):
             log.flush()
         if step % cfg.ckpt_every == 0:
             save(model, opt, step, time.time() - t_start, cfg, stats, out)
+        if cfg.snapshot_every and step % cfg.snapshot_every == 0:
+            # For model selection / weight averaging on the validation split (select.py).
+            (out / "snapshots").mkdir(exist_ok=True)
+            torch.save(model.state_dict(), out / "snapshots" / f"{step}.pt")
     save(model, opt, step, time.time() - t_start, cfg, stats, out)
     return model
 

@@ -112,3 +112,17 @@ def test_ddim_is_deterministic_for_a_seed():
     s1 = D.ddim_sample(f, (1, 4, 2), a, 4, eta=1.0, generator=torch.Generator().manual_seed(3))
     s2 = D.ddim_sample(f, (1, 4, 2), a, 4, eta=1.0, generator=torch.Generator().manual_seed(3))
     assert torch.equal(s1, s2)
+
+
+def test_snapshot_average_and_candidates(tmp_path):
+    from hmd2_training.select import average, candidates
+    paths = []
+    for i, v in enumerate([1.0, 3.0, 8.0]):
+        p = tmp_path / f"{(i + 1) * 250}.pt"
+        torch.save({"w": torch.full((2, 2), v), "b": torch.tensor([v])}, p)
+        paths.append(p)
+    avg = average(paths[1:])
+    assert torch.equal(avg["w"], torch.full((2, 2), 5.5)) and torch.equal(avg["b"], torch.tensor([5.5]))
+    c = candidates(paths, every=2, averages=[2, 9])
+    assert list(c) == ["step750", "step250", "avg2-to750"]  # newest first; an average longer than the run is skipped
+    assert c["avg2-to750"] == paths[1:]

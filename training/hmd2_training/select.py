@@ -1,0 +1,86 @@
+"""Model selection on the validation split: exports a run's snapshots (``--snapshot-every``) and
+averages of its last few (stochastic weight averaging), evaluates each with
+``hmd2 eval --subset val``, and writes the best weights by validation MPJPE to ``<run>/model.pt``,
+with the whole table in ``<run>/selection.json``. The test split is never looked at.
+
+    python -m hmd2_training.select --run ../checkpoints/hmd2 --pc-ae ../checkpoints/pc_ae \
+        --sequences ../data/bandai --limit 100 --every 2 --average 4 8
+"""
+import argparse
+import json
+import pathlib
+import shutil
+import subprocess
+import tempfile
+
+import torch
+
+from .export import export
+
+ROOT = pathlib.Path(__file__).resolve().parents[2]
+
+
+def average(paths):
+    """Element-wise mean of several state dicts of the same model."""
+    dicts = [torch.load(p) for p in paths]
+    return {k: sum(d[k].float() for d in dicts) / len(dicts) for k in dicts[0]}
+
+
+def candidates(snapshots, every: int, averages):
+    out = {f"step{p.stem}": [p] for p in snapshots[::-1][::every]}
+    out.update({f"avg{n}-to{snapshots[-1].stem}": snapshots[-n:] for n in averages if 1 < n <= len(snapshots)})
+    return out
+
+
+def select(run, pc_ae, sequences, limit, every, averages, steps, samples, hmd2):
+    run = pathlib.Path(run)
+    snapshots = sorted((run / "snapshots").glob("*.pt"), key=lambda p: int(p.stem))
+    if not snapshots:
+        raise SystemExit(f"{run}/snapshots has no snapshots (train with --snapshot-every N)")
+    cands = candidates(snapshots, every, averages)
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = pathlib.Path(tmp)
+        models = []
+        for name, paths in cands.items():
+            r = tmp / "runs" / name
+            r.mkdir(parents=True)
+            for f in ("config.json", "stats.npz"):
+                shutil.copy(run / f, r / f)
+            torch.save(average(paths), r / "model.pt")
+            export(r, tmp / name, pc_ae, pathlib.Path(sequences) / "tensors" / "train" / "skeleton.json",
+                   name=name, steps=steps)
+            models += ["--model", str(tmp / name)]
+        subprocess.run([hmd2, "eval", "--sequences", str(sequences), "--subset", "val", "--limit", str(limit),
+                        "--samples", str(samples), "--motion-encoder", str(ROOT / "models" / "motion-encoder"),
+                        "--report", str(tmp / "report"), *models], check=True)
+        report = json.loads((tmp / "report" / "report.json").read_text())
+    rows = {m["name"]: {k: m["overall"][k]["mean"] for k in ("mpjpe_cm", "lower_pe_cm", "hand_pe_cm", "fid")}
+            for m in report["models"]}
+    best = min(rows, key=lambda n: rows[n]["mpjpe_cm"])
+    torch.save(average(cands[best]), run / "model.pt")
+    result = {"criterion": "validation MPJPE", "subset": "val", "limit": limit, "samples": samples, "steps": steps,
+              "chosen": best, "snapshots": [p.name for p in cands[best]], "candidates": rows}
+    (run / "selection.json").write_text(json.dumps(result, indent=2))
+    for n, v in sorted(rows.items(), key=lambda kv: kv[1]["mpjpe_cm"]):
+        print(f"{n:>20}  MPJPE {v['mpjpe_cm']:.2f}  Lower {v['lower_pe_cm']:.2f}  Hand {v['hand_pe_cm']:.2f}  FID {v['fid']:.3f}")
+    print(f"chose {best}: {run / 'model.pt'}")
+    return result
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--run", required=True)
+    p.add_argument("--pc-ae", help="run folder of the PC autoencoder (diffusion with PC)")
+    p.add_argument("--sequences", default=str(ROOT / "data" / "bandai"))
+    p.add_argument("--limit", type=int, default=100, help="first N validation sequences")
+    p.add_argument("--every", type=int, default=1, help="evaluate every k-th snapshot, newest first")
+    p.add_argument("--average", type=int, nargs="*", default=[], help="also the mean weights of the last N snapshots")
+    p.add_argument("--steps", type=int, default=2, help="DDIM steps of the packages (the shipped default)")
+    p.add_argument("--samples", type=int, default=2)
+    p.add_argument("--hmd2", default=str(ROOT / "target" / "release" / "hmd2"))
+    a = p.parse_args()
+    select(a.run, a.pc_ae, a.sequences, a.limit, a.every, a.average, a.steps, a.samples, a.hmd2)
+
+
+if __name__ == "__main__":
+    main()
