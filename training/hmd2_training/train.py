@@ -11,6 +11,7 @@ span sessions.
 Then ``python -m hmd2_training.select`` picks the snapshot with the best validation MPJPE.
 """
 import argparse
+import copy
 import dataclasses
 import json
 import pathlib
@@ -93,12 +94,17 @@ def train(cfg: TrainConfig, pc_ae_dir=None):
             if s.pc_features is None:
                 encode_pc_features(ae, s)
     model = build_model(cfg)
+    # The exponential moving average of the weights (DiT/EDGE keep one): what model.pt and the
+    # snapshots hold when cfg.ema > 0, because single checkpoints fluctuate.
+    ema = copy.deepcopy(model).requires_grad_(False) if cfg.ema > 0 else None
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     step, elapsed = 0, 0.0
     ckpt = out / "ckpt.pt"
     if ckpt.exists():
         st = torch.load(ckpt, weights_only=False)
         model.load_state_dict(st["model"]), opt.load_state_dict(st["opt"])
+        if ema is not None:
+            ema.load_state_dict(st.get("ema", st["model"]))
         step, elapsed = st["step"], st["elapsed"]
         print(f"resumed at step {step}")
     stats = normalization_stats(train_split) if cfg.kind not in ("pc_autoencoder", "motion_autoencoder") else {}
@@ -149,6 +155,8 @@ def train(cfg: TrainConfig, pc_ae_dir=None):
         loss.backward()
         torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
         opt.step()
+        if ema is not None:
+            ema_update(ema, model, cfg.ema)
         step += 1
         if step % cfg.log_every == 0 or step == 1:
             rec = {"step": step, "loss": float(loss.detach()), "minutes": (time.time() - t_start) / 60,
@@ -162,20 +170,32 @@ def train(cfg: TrainConfig, pc_ae_dir=None):
             log.write(json.dumps(rec) + "\n")
             log.flush()
         if step % cfg.ckpt_every == 0:
-            save(model, opt, step, time.time() - t_start, cfg, stats, out)
+            save(model, opt, step, time.time() - t_start, cfg, stats, out, ema)
         if cfg.snapshot_every and step % cfg.snapshot_every == 0:
             # For model selection / weight averaging on the validation split (select.py).
             (out / "snapshots").mkdir(exist_ok=True)
-            torch.save(model.state_dict(), out / "snapshots" / f"{step}.pt")
-    save(model, opt, step, time.time() - t_start, cfg, stats, out)
+            torch.save((ema if ema is not None else model).state_dict(), out / "snapshots" / f"{step}.pt")
+    save(model, opt, step, time.time() - t_start, cfg, stats, out, ema)
     return model
 
 
-def save(model, opt, step, elapsed, cfg, stats, out: pathlib.Path):
+@torch.no_grad()
+def ema_update(ema, model, decay: float):
+    """ema ← decay·ema + (1 − decay)·model, parameter by parameter; buffers are copied."""
+    for e, p in zip(ema.parameters(), model.parameters()):
+        e.lerp_(p, 1.0 - decay)
+    for e, b in zip(ema.buffers(), model.buffers()):
+        e.copy_(b)
+
+
+def save(model, opt, step, elapsed, cfg, stats, out: pathlib.Path, ema=None):
     tmp = out / "ckpt.pt.tmp"
-    torch.save({"model": model.state_dict(), "opt": opt.state_dict(), "step": step, "elapsed": elapsed}, tmp)
+    state = {"model": model.state_dict(), "opt": opt.state_dict(), "step": step, "elapsed": elapsed}
+    if ema is not None:
+        state["ema"] = ema.state_dict()
+    torch.save(state, tmp)
     tmp.replace(out / "ckpt.pt")
-    torch.save(model.state_dict(), out / "model.pt")
+    torch.save((ema if ema is not None else model).state_dict(), out / "model.pt")
     (out / "config.json").write_text(json.dumps(cfg.to_dict(), indent=2))
     np.savez(out / "stats.npz", **stats)
 

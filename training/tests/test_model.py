@@ -126,3 +126,12 @@ def test_snapshot_average_and_candidates(tmp_path):
     c = candidates(paths, every=2, averages=[2, 9])
     assert list(c) == ["step750", "step250", "avg2-to750"]  # newest first; an average longer than the run is skipped
     assert c["avg2-to750"] == paths[1:]
+
+
+def test_ema_update_is_a_per_parameter_lerp():
+    from hmd2_training.train import ema_update
+    model, ema = torch.nn.Linear(3, 2), torch.nn.Linear(3, 2)
+    before = [p.detach().clone() for p in ema.parameters()]
+    ema_update(ema, model, 0.9)
+    for e, b, p in zip(ema.parameters(), before, model.parameters()):
+        torch.testing.assert_close(e, 0.9 * b + 0.1 * p.detach())
