@@ -60,6 +60,7 @@ class TrainConfig:
     val_every: int = 200
     ckpt_every: int = 500
     snapshot_every: int = 0     # > 0: also keep the weights every N steps in <out>/snapshots/<step>.pt
+    mirror: float = 0.0         # fraction of training windows mirrored left-right (mirror.py); 0 = none
     ema: float = 0.0            # > 0: decay per step of a weight EMA; model.pt and snapshots hold it
     seed: int = 0
     threads: int = 1

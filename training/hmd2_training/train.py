@@ -25,6 +25,7 @@ from . import diffusion as D
 from .config import DiffusionConfig, ModelConfig, TrainConfig
 from .data import Split, batch, normalization_stats
 from .geometry import joint_positions_torch
+from .mirror import Mirror
 from .model import Denoiser, HeadOnlyRegressor, MotionAutoencoder, PCAutoencoder
 
 
@@ -65,15 +66,17 @@ def motion_loss(pred, target, valid, velocity_weight: float, l1: bool = False,
 
 
 @torch.no_grad()
-def encode_pc_features(ae: PCAutoencoder, split: Split, chunk: int = 4096):
-    """Writes ``pc_features.npy`` [F, 128] float16 for every voxel row of the split."""
+def encode_pc_features(ae: PCAutoencoder, split: Split, chunk: int = 4096, mirrored: bool = False):
+    """Writes ``pc_features.npy`` [F, 128] float16 for every voxel row of the split (with
+    ``mirrored``, ``pc_features_mirrored.npy``: the features of the left-right mirrored grids)."""
     ae.eval()
     F_ = split.voxels_u8.shape[0]
-    out = np.lib.format.open_memmap(split.dir / "pc_features.npy", mode="w+", dtype=np.float16, shape=(F_, ae.encoder[-3].out_channels))
+    path = split.dir / ("pc_features_mirrored.npy" if mirrored else "pc_features.npy")
+    out = np.lib.format.open_memmap(path, mode="w+", dtype=np.float16, shape=(F_, ae.encoder[-3].out_channels))
     for s in range(0, F_, chunk):
-        out[s:s + chunk] = ae.encode(split.voxels(np.arange(s, min(s + chunk, F_)))).numpy().astype(np.float16)
+        out[s:s + chunk] = ae.encode(split.voxels(np.arange(s, min(s + chunk, F_)), mirrored)).numpy().astype(np.float16)
     out.flush()
-    split.pc_features = np.load(split.dir / "pc_features.npy", mmap_mode="r")
+    setattr(split, "pc_features_mirrored" if mirrored else "pc_features", np.load(path, mmap_mode="r"))
 
 
 def train(cfg: TrainConfig, pc_ae_dir=None):
@@ -93,6 +96,10 @@ def train(cfg: TrainConfig, pc_ae_dir=None):
         for s in (train_split, val_split):
             if s.pc_features is None:
                 encode_pc_features(ae, s)
+        if cfg.mirror > 0 and train_split.pc_features_mirrored is None:
+            encode_pc_features(ae, train_split, mirrored=True)
+    # Left-right mirroring of a fraction cfg.mirror of the training windows (mirror.py).
+    mirror = Mirror.from_split(train_split) if cfg.mirror > 0 else None
     model = build_model(cfg)
     # The exponential moving average of the weights (DiT/EDGE keep one): what model.pt and the
     # snapshots hold when cfg.ema > 0, because single checkpoints fluctuate.
@@ -119,7 +126,8 @@ def train(cfg: TrainConfig, pc_ae_dir=None):
             v = split.voxels(np.sort(rows))
             # MSE of closeness (0.1 − d)/0.1, i.e. of distances in units of 0.1 m.
             return F.mse_loss(model.decode_closeness(model.encode(v)), model.closeness(v))
-        b = batch(split, idx, stats, need_pc)
+        flip = rng.random(len(idx)) < cfg.mirror if (train_mode and mirror is not None) else None
+        b = batch(split, idx, stats, need_pc, mirror, flip)
         B, T = b["motion"].shape[:2]
         if cfg.kind == "motion_autoencoder":
             return motion_loss(model(b["motion"]), b["motion"], b["valid"], 0.0)

@@ -92,3 +92,25 @@ def test_head_features_definition():
     rel = np.concatenate([rel[:1], rel])
     expect = np.concatenate([pc, g.matrix_to_rot6d(rc), vel, g.matrix_to_rot6d(rel)], axis=-1)
     np.testing.assert_allclose(np.array(k["features"]), expect, atol=5e-4)
+
+
+def test_mirrored_head_features_are_the_features_of_the_mirrored_poses():
+    """mirror.HEAD_FEATURE_SIGNS applied to the engine's features equals the feature definition
+    (checked above against the engine) applied to the mirrored head poses (S p, S R S)."""
+    from hmd2_training.mirror import S, Mirror
+
+    k = load("features")
+    R = S @ g.quat_xyzw_to_matrix(np.array([t["xyzw"] for t in k["T_world_head"]])) @ S
+    p = np.array([t["translation"] for t in k["T_world_head"]]) @ S
+    yaw0 = np.arctan2(R[0, 1, 0], R[0, 0, 0])
+    assert np.isclose(yaw0, -k["canonical_frame"]["yaw_rad"], atol=1e-6)
+    c, s = np.cos(-yaw0), np.sin(-yaw0)
+    Rc = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+    pc, rc = (p - p[0]) @ Rc.T, Rc @ R
+    vel = np.diff(pc, axis=0) * k["fps"]
+    rel = np.einsum("tji,tjk->tik", rc[:-1], rc[1:])
+    expect = np.concatenate([pc, g.matrix_to_rot6d(rc), np.concatenate([vel[:1], vel]),
+                             g.matrix_to_rot6d(np.concatenate([rel[:1], rel]))], axis=-1)
+    mirrored = Mirror([-1], ["Hips"], np.eye(3)[None]).head_features(np.array(k["features"], dtype=np.float32))
+    np.testing.assert_allclose(mirrored, expect, atol=5e-4)
+    assert not np.allclose(mirrored, np.array(k["features"]), atol=1e-3)  # the mirror changes something

@@ -38,7 +38,7 @@ def dataset(tmp_path_factory):
 
 def small(kind, data, out):
     return TrainConfig(data=str(data / "tensors"), out=str(out), kind=kind, batch=4, max_steps=3, log_every=1,
-                       val_every=1, ckpt_every=2, position_loss=0.5, t_focus=0.5, ema=0.9, model=ModelConfig(width=32, layers=1, heads=2, encoder_hidden=32,
+                       val_every=1, ckpt_every=2, position_loss=0.5, t_focus=0.5, ema=0.9, mirror=0.5, model=ModelConfig(width=32, layers=1, heads=2, encoder_hidden=32,
                                                                      pc_dim=16, dropout=0.0))
 
 
@@ -70,3 +70,48 @@ def test_train_export_and_run_in_the_engine(dataset, tmp_path):
     train(cfg)
     log = [json.loads(l) for l in (tmp_path / "regressor" / "log.jsonl").read_text().splitlines()]
     assert log[-1]["step"] == 5 and sum(1 for r in log if r["step"] == 1) == 1
+
+
+def test_mirror_of_real_windows(dataset):
+    """On real windows: the estimated joint reflections keep every bone length, mirrored joint
+    positions (head-relative) are exactly S p_{m(j)}, mirroring twice is the identity, and the
+    mirrored head features still agree with the mirrored body's FK head (as the originals do)."""
+    from hmd2_training import geometry as g
+    from hmd2_training.data import Split
+    from hmd2_training.mirror import S, Mirror
+
+    split = Split(dataset / "tensors", "train")
+    mirror = Mirror.from_split(split)
+    sk = split.skeleton
+    parents, head = sk["parents"], sk["groups"]["head"]
+    mean_offsets = np.array(sk["mean_offsets"])
+    np.testing.assert_allclose(mirror.offsets(mean_offsets), mean_offsets, atol=2e-3)  # a symmetric rig
+
+    idx = np.arange(min(16, len(split)))
+    motion, offsets = np.asarray(split.motion[idx]), split.bone_offsets[split.window_sequence[idx]]
+    J = len(parents)
+
+    def fk(m6, off):
+        R = g.rot6d_to_matrix(m6.reshape(len(idx), -1, J, 6))
+        out = [g.forward_kinematics(parents, off[b], R[b], np.zeros((R.shape[1], 3))) for b in range(len(idx))]
+        return np.stack([o[0] for o in out]), np.stack([o[1] for o in out])
+
+    p, G = fk(motion, offsets)
+    pm, Gm = fk(mirror.motion(motion), mirror.offsets(offsets))
+    rel, relm = p - p[:, :, head:head + 1], pm - pm[:, :, head:head + 1]
+    np.testing.assert_allclose(relm, rel[:, :, mirror.m] @ S, atol=1e-5)
+    np.testing.assert_allclose(mirror.motion(mirror.motion(motion)), motion, atol=1e-5)
+
+    R_jh = g.quat_xyzw_to_matrix(np.array(sk["head_frame_xyzw"]))
+    feats = np.asarray(split.head[idx])
+
+    def head_angle_deg(Gh, f):
+        R = g.rot6d_to_matrix(f[..., 3:9])
+        c = (np.trace(np.swapaxes(Gh @ R_jh, -1, -2) @ R, axis1=-2, axis2=-1) - 1) / 2
+        return np.degrees(np.arccos(np.clip(c, -1, 1)))
+
+    before = head_angle_deg(G[:, :, head], feats)
+    after = head_angle_deg(Gm[:, :, head], mirror.head_features(feats))
+    assert np.median(before) < 1.0
+    np.testing.assert_allclose(after, before, atol=0.05)
+    assert np.abs(Mirror.voxels(np.asarray(split.voxels_u8[:4])) - np.asarray(split.voxels_u8[:4])[:, :, ::-1]).max() == 0
