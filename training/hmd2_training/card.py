@@ -48,6 +48,8 @@ def write(package, run, report, machine, notes=""):
               + (f" --decay-from-minutes {cfg['decay_from_minutes']:g}" if cfg.get("decay_from_minutes", -1) >= 0 else "")
               + (f" --position-loss {cfg['position_loss']:g}" if cfg.get("position_loss") else "")
               + (f" --t-focus {cfg['t_focus']:g} --t-focus-from {cfg['t_focus_from']}" if cfg.get("t_focus") else "")
+              + (f" --mirror {cfg['mirror']:g}" if cfg.get("mirror") else "")
+              + (f" --ema {cfg['ema']:g}" if cfg.get("ema") else "")
               + "` (resumed across sessions from `ckpt.pt`; `--max-minutes` counts the time already spent)  ",
               f"{last.get('step', 0)} steps of batch {cfg['batch']} in {last.get('minutes', 0):.1f} min on {machine}, "
               f"one thread, sharing the machine with other jobs (two trainings and builds on 2 cores). Final train loss {last.get('loss', float('nan')):.4g}"

@@ -4,7 +4,11 @@ averages of its last few (stochastic weight averaging), evaluates each with
 with the whole table in ``<run>/selection.json``. The test split is never looked at.
 
     python -m hmd2_training.select --run ../checkpoints/hmd2 --pc-ae ../checkpoints/pc_ae \
-        --sequences ../data/bandai --limit 100 --every 2 --average 4 8
+        --sequences ../data/bandai --limit 1000 --every 2 --average 4 8
+
+``--limit`` takes the first N validation sequences by name (all of dataset-1 for small N): select on
+the whole split (``--limit 1000``). ``--from-step`` keeps one training phase's snapshots and
+``--extra name=path`` adds other weights (e.g. the previous selection) to the same comparison.
 """
 import argparse
 import json
@@ -32,12 +36,15 @@ def candidates(snapshots, every: int, averages):
     return out
 
 
-def select(run, pc_ae, sequences, limit, every, averages, steps, samples, hmd2):
+def select(run, pc_ae, sequences, limit, every, averages, steps, samples, hmd2, from_step=0, extra=()):
     run = pathlib.Path(run)
-    snapshots = sorted((run / "snapshots").glob("*.pt"), key=lambda p: int(p.stem))
+    snapshots = sorted((p for p in (run / "snapshots").glob("*.pt") if int(p.stem) > from_step), key=lambda p: int(p.stem))
     if not snapshots:
-        raise SystemExit(f"{run}/snapshots has no snapshots (train with --snapshot-every N)")
+        raise SystemExit(f"{run}/snapshots has no snapshots after step {from_step} (train with --snapshot-every N)")
     cands = candidates(snapshots, every, averages)
+    for e in extra:
+        name, _, path = e.partition("=")
+        cands[name] = [pathlib.Path(path)]
     with tempfile.TemporaryDirectory() as tmp:
         tmp = pathlib.Path(tmp)
         models = []
@@ -59,6 +66,7 @@ def select(run, pc_ae, sequences, limit, every, averages, steps, samples, hmd2):
     best = min(rows, key=lambda n: rows[n]["mpjpe_cm"])
     torch.save(average(cands[best]), run / "model.pt")
     result = {"criterion": "validation MPJPE", "subset": "val", "limit": limit, "samples": samples, "steps": steps,
+              "from_step": from_step,
               "chosen": best, "snapshots": [p.name for p in cands[best]], "candidates": rows}
     (run / "selection.json").write_text(json.dumps(result, indent=2))
     for n, v in sorted(rows.items(), key=lambda kv: kv[1]["mpjpe_cm"]):
@@ -78,8 +86,11 @@ def main():
     p.add_argument("--steps", type=int, default=2, help="DDIM steps of the packages (the shipped default)")
     p.add_argument("--samples", type=int, default=2)
     p.add_argument("--hmd2", default=str(ROOT / "target" / "release" / "hmd2"))
+    p.add_argument("--from-step", type=int, default=0, help="only snapshots after this step (a new training phase)")
+    p.add_argument("--extra", nargs="*", default=[], metavar="NAME=PATH",
+                   help="more candidate weights, e.g. the previously selected model.pt")
     a = p.parse_args()
-    select(a.run, a.pc_ae, a.sequences, a.limit, a.every, a.average, a.steps, a.samples, a.hmd2)
+    select(a.run, a.pc_ae, a.sequences, a.limit, a.every, a.average, a.steps, a.samples, a.hmd2, a.from_step, a.extra)
 
 
 if __name__ == "__main__":
