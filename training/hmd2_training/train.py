@@ -3,7 +3,7 @@ and the head-only regressor. Resumes from ``<out>/ckpt.pt`` when it exists, so a
 span sessions.
 
     python -m hmd2_training.train --kind pc_autoencoder --data data/tensors --out runs/pc_ae
-    python -m hmd2_training.train --kind diffusion --data data/tensors --out runs/hmd2 --pc-ae runs/pc_ae --position-loss 0.5 --snapshot-every 250
+    python -m hmd2_training.train --kind diffusion --data data/tensors --out runs/hmd2 --pc-ae runs/pc_ae --position-loss 0.5 --mirror 0.5 --ema 0.999 --snapshot-every 250
     python -m hmd2_training.train --kind diffusion_nopc --data data/tensors --out runs/hmd2_nopc
     python -m hmd2_training.train --kind regressor --data data/tensors --out runs/regressor
     python -m hmd2_training.train --kind motion_autoencoder --data data/tensors --out runs/motion_ae
