@@ -196,9 +196,18 @@ def ema_update(ema, model, decay: float):
         e.copy_(b)
 
 
+def compact_optimizer_state(opt_state):
+    """Adam's moments in bfloat16: halves the checkpoint (the committed ones stay under 20 MiB).
+    ``Optimizer.load_state_dict`` casts them back to the parameters' float32 on resume."""
+    state = {k: {n: v.to(torch.bfloat16) if torch.is_tensor(v) and v.is_floating_point() and v.dim() > 0 else v
+                 for n, v in s.items()} for k, s in opt_state["state"].items()}
+    return {**opt_state, "state": state}
+
+
 def save(model, opt, step, elapsed, cfg, stats, out: pathlib.Path, ema=None):
     tmp = out / "ckpt.pt.tmp"
-    state = {"model": model.state_dict(), "opt": opt.state_dict(), "step": step, "elapsed": elapsed}
+    state = {"model": model.state_dict(), "opt": compact_optimizer_state(opt.state_dict()), "step": step,
+             "elapsed": elapsed}
     if ema is not None:
         state["ema"] = ema.state_dict()
     torch.save(state, tmp)

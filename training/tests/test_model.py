@@ -135,3 +135,17 @@ def test_ema_update_is_a_per_parameter_lerp():
     ema_update(ema, model, 0.9)
     for e, b, p in zip(ema.parameters(), before, model.parameters()):
         torch.testing.assert_close(e, 0.9 * b + 0.1 * p.detach())
+
+
+def test_compacted_optimizer_state_resumes_in_float32():
+    from hmd2_training.train import compact_optimizer_state
+    w = torch.nn.Parameter(torch.randn(8, 8))
+    opt = torch.optim.AdamW([w], lr=1e-3)
+    (w ** 2).sum().backward()
+    opt.step()
+    st = compact_optimizer_state(opt.state_dict())
+    assert st["state"][0]["exp_avg"].dtype == torch.bfloat16
+    opt2 = torch.optim.AdamW([w], lr=1e-3)
+    opt2.load_state_dict(st)
+    got, ref = opt2.state[w]["exp_avg"], opt.state[w]["exp_avg"]
+    assert got.dtype == torch.float32 and torch.allclose(got, ref, rtol=1e-2)
