@@ -20,8 +20,8 @@ tensor has a closed-form mirror; nothing is recomputed from the raw data:
   that is a reflection; ``P`` only decides how the twist about a bone is read, and is estimated
   once from the training split.
 
-tests/test_mirror.py proves the head-feature rule against the engine's golden features and the
-body rule against the FK.
+tests/test_golden.py proves the head-feature rule against the engine's golden features;
+tests/test_smoke.py::test_mirror_of_real_windows proves the body rule against the FK on real windows.
 """
 import numpy as np
 
@@ -98,7 +98,8 @@ class Mirror:
             P[sk["groups"]["head"]] = R_jh @ S @ R_jh.T
         return cls(sk["parents"], sk["names"], P)
 
-    def head_features(self, head):
+    @staticmethod
+    def head_features(head):
         """[..., 18] → mirrored head features."""
         return head * HEAD_FEATURE_SIGNS
 

@@ -111,6 +111,6 @@ def test_mirrored_head_features_are_the_features_of_the_mirrored_poses():
     rel = np.einsum("tji,tjk->tik", rc[:-1], rc[1:])
     expect = np.concatenate([pc, g.matrix_to_rot6d(rc), np.concatenate([vel[:1], vel]),
                              g.matrix_to_rot6d(np.concatenate([rel[:1], rel]))], axis=-1)
-    mirrored = Mirror([-1], ["Hips"], np.eye(3)[None]).head_features(np.array(k["features"], dtype=np.float32))
+    mirrored = Mirror.head_features(np.array(k["features"], dtype=np.float32))
     np.testing.assert_allclose(mirrored, expect, atol=5e-4)
     assert not np.allclose(mirrored, np.array(k["features"]), atol=1e-3)  # the mirror changes something
