@@ -52,6 +52,9 @@ class TrainConfig:
     # Weight of the joint-position loss (EDGE's FK loss): the mean Euclidean error (m) of the
     # joints relative to the head, i.e. the MPJPE of the stitched body. 0 = rotations only.
     position_loss: float = 0.0
+    # 1: L1 instead of MSE on the diffusion model's rotations and their frame-to-frame differences
+    # (the head-only regressor's loss, which is always L1).
+    l1_loss: int = 0
     # Fraction of each diffusion batch whose timestep is drawn from [t_focus_from, N) instead of
     # [0, N): the high-noise end, where the first DDIM step predicts x0 from (almost) pure noise.
     t_focus: float = 0.0

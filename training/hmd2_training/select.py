@@ -36,7 +36,7 @@ def candidates(snapshots, every: int, averages):
     return out
 
 
-def select(run, pc_ae, sequences, limit, every, averages, steps, samples, hmd2, from_step=0, extra=()):
+def select(run, pc_ae, sequences, limit, every, averages, steps, samples, hmd2, from_step=0, extra=(), temperature=1.0):
     run = pathlib.Path(run)
     snapshots = sorted((p for p in (run / "snapshots").glob("*.pt") if int(p.stem) > from_step), key=lambda p: int(p.stem))
     if not snapshots:
@@ -55,7 +55,7 @@ def select(run, pc_ae, sequences, limit, every, averages, steps, samples, hmd2, 
                 shutil.copy(run / f, r / f)
             torch.save(average(paths), r / "model.pt")
             export(r, tmp / name, pc_ae, pathlib.Path(sequences) / "tensors" / "train" / "skeleton.json",
-                   name=name, steps=steps)
+                   name=name, steps=steps, temperature=temperature)
             models += ["--model", str(tmp / name)]
         subprocess.run([hmd2, "eval", "--sequences", str(sequences), "--subset", "val", "--limit", str(limit),
                         "--samples", str(samples), "--motion-encoder", str(ROOT / "models" / "motion-encoder"),
@@ -66,6 +66,7 @@ def select(run, pc_ae, sequences, limit, every, averages, steps, samples, hmd2, 
     best = min(rows, key=lambda n: rows[n]["mpjpe_cm"])
     torch.save(average(cands[best]), run / "model.pt")
     result = {"criterion": "validation MPJPE", "subset": "val", "limit": limit, "samples": samples, "steps": steps,
+              "temperature": temperature,
               "from_step": from_step,
               "chosen": best, "snapshots": [p.name for p in cands[best]], "candidates": rows}
     (run / "selection.json").write_text(json.dumps(result, indent=2))
@@ -84,13 +85,14 @@ def main():
     p.add_argument("--every", type=int, default=1, help="evaluate every k-th snapshot, newest first")
     p.add_argument("--average", type=int, nargs="*", default=[], help="also the mean weights of the last N snapshots")
     p.add_argument("--steps", type=int, default=2, help="DDIM steps of the packages (the shipped default)")
+    p.add_argument("--temperature", type=float, default=1.0, help="initial-noise scale of the packages (the shipped default)")
     p.add_argument("--samples", type=int, default=2)
     p.add_argument("--hmd2", default=str(ROOT / "target" / "release" / "hmd2"))
     p.add_argument("--from-step", type=int, default=0, help="only snapshots after this step (a new training phase)")
     p.add_argument("--extra", nargs="*", default=[], metavar="NAME=PATH",
                    help="more candidate weights, e.g. the previously selected model.pt")
     a = p.parse_args()
-    select(a.run, a.pc_ae, a.sequences, a.limit, a.every, a.average, a.steps, a.samples, a.hmd2, a.from_step, a.extra)
+    select(a.run, a.pc_ae, a.sequences, a.limit, a.every, a.average, a.steps, a.samples, a.hmd2, a.from_step, a.extra, a.temperature)
 
 
 if __name__ == "__main__":

@@ -143,7 +143,7 @@ def train(cfg: TrainConfig, pc_ae_dir=None):
         keep_pc = torch.from_numpy((rng.random(B) >= (cfg.cond_drop_pc if train_mode else 0)).astype(np.float32))
         pc = b.get("pc", torch.zeros(B, T, 0))
         x0 = model(x_t, t.float(), b["head"], pc, keep_pc, torch.zeros(B, T, 0), torch.zeros(B))
-        return motion_loss(x0, b["motion"], b["valid"], cfg.velocity_loss,
+        return motion_loss(x0, b["motion"], b["valid"], cfg.velocity_loss, l1=bool(cfg.l1_loss),
                            position_weight=cfg.position_loss, skeleton=split.skeleton, offsets=b["offsets"])
 
     def lr_at(minutes: float) -> float:

@@ -80,6 +80,24 @@ def test_no_pc_model_has_no_pc_input():
     assert m(**a).shape == a["x_t"].shape
 
 
+def test_dropping_the_pc_input_equals_the_full_model_with_the_pc_dropped():
+    from hmd2_training.ablate import drop_pc
+    torch.manual_seed(0)
+    full = Denoiser(TINY).eval()
+    for blk in full.blocks:
+        torch.nn.init.normal_(blk.ada.weight, std=0.1)
+    torch.nn.init.normal_(full.null_pc, std=1.0)  # a learned, non-zero null feature
+    nopc_cfg = ModelConfig(**{**TINY.__dict__, "pc_dim": 0})
+    nopc = Denoiser(nopc_cfg).eval()
+    nopc.load_state_dict(drop_pc(full.state_dict(), TINY))
+    a = inputs(TINY)
+    dropped = full(**dict(a, pc_keep=torch.zeros(2)))
+    assert torch.allclose(nopc(**dict(a, pc=torch.zeros(2, TINY.window, 0))), dropped, atol=1e-5)
+    assert not torch.allclose(full(**a), dropped, atol=1e-4)  # the PC did matter
+    with pytest.raises(ValueError, match="encoder.0.weight"):
+        drop_pc(nopc.state_dict(), TINY)
+
+
 def test_regressor_shapes():
     m = HeadOnlyRegressor(TINY)
     assert m(torch.randn(2, TINY.window, 18)).shape == (2, TINY.window, TINY.motion_dim)
