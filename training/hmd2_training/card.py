@@ -33,7 +33,8 @@ def write(package, run, report, machine, notes=""):
     if m["kind"] == "diffusion":
         lines += [f"Denoiser: width {mc['width']}, {mc['layers']} layers, {mc['heads']} heads, adaLN-Zero timestep "
                   f"conditioning, x0 prediction; cosine schedule N = {m['schedule']['train_steps']}; default DDIM "
-                  f"S = {m['defaults']['steps']}, η = {m['defaults']['eta']}."
+                  f"S = {m['defaults']['steps']}, η = {m['defaults']['eta']}, initial-noise scale τ = "
+                  f"{m['defaults'].get('temperature', 1.0):g}."
                   + (f" PC condition dropped with p = {cfg['cond_drop_pc']} in training (classifier-free guidance "
                      "possible)." if m["conditions"]["pc"] else " No PC condition (the paper's ablation)."), ""]
     lines += ["## Data", "",
@@ -48,6 +49,7 @@ def write(package, run, report, machine, notes=""):
               + (f" --decay-from-minutes {cfg['decay_from_minutes']:g}" if cfg.get("decay_from_minutes", -1) >= 0 else "")
               + (f" --position-loss {cfg['position_loss']:g}" if cfg.get("position_loss") else "")
               + (f" --t-focus {cfg['t_focus']:g} --t-focus-from {cfg['t_focus_from']}" if cfg.get("t_focus") else "")
+              + (" --l1-loss 1" if cfg.get("l1_loss") and cfg["kind"] != "regressor" else "")
               + (f" --mirror {cfg['mirror']:g}" if cfg.get("mirror") else "")
               + (f" --ema {cfg['ema']:g}" if cfg.get("ema") else "")
               + "` (resumed across sessions from `ckpt.pt`; `--max-minutes` counts the time already spent)  ",
@@ -63,7 +65,8 @@ def write(package, run, report, machine, notes=""):
             x = mine[0]
             lines += ["## Test-split metrics", "",
                       f"`{r['command']}`  ", f"Machine: {r['machine']}. K = {x['samples']} samples, h = {x['latency']}, "
-                      f"S = {x['steps']}; ± is the std over samples.", "",
+                      f"S = {x['steps']}" + (f", τ = {x.get('temperature', 1.0):g}" if x["kind"] == "diffusion" else "")
+                      + "; ± is the std over samples.", "",
                       "| metric | value |", "|---|---|"]
             lines += [f"| {name} | {fmt(x['overall'][k])} |" for k, name in METRICS if k in x["overall"]]
             lines.append("")
