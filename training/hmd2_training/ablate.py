@@ -35,25 +35,31 @@ def drop_pc(state: dict, cfg: ModelConfig) -> dict:
     return out
 
 
-def main():
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--run", required=True, help="the full model's run folder (ckpt.pt, config.json, stats.npz)")
-    p.add_argument("--out", required=True)
-    a = p.parse_args()
-    run, out = pathlib.Path(a.run), pathlib.Path(a.out)
+def ablate(run, out) -> pathlib.Path:
+    """Writes ``out/ckpt.pt``: the no-PC denoiser of the full model in ``run`` (weights and EMA
+    with the PC input folded away, fresh Adam moments, the source's step and elapsed time)."""
+    run, out = pathlib.Path(run), pathlib.Path(out)
     out.mkdir(parents=True, exist_ok=True)
     cfg = json.loads((run / "config.json").read_text())
     model_cfg = ModelConfig(**cfg["model"])
     st = torch.load(run / "ckpt.pt", weights_only=False)
-    nopc_cfg = ModelConfig(**{**cfg["model"], "pc_dim": 0})
-    model = Denoiser(nopc_cfg)
+    model = Denoiser(ModelConfig(**{**cfg["model"], "pc_dim": 0}))
     model.load_state_dict(drop_pc(st["model"], model_cfg))
-    state = {"model": model.state_dict(), "step": st["step"], "elapsed": st["elapsed"],
-             "opt": torch.optim.AdamW(model.parameters(), lr=cfg["lr"], weight_decay=cfg["weight_decay"]).state_dict()}
+    opt = torch.optim.AdamW(model.parameters(), lr=cfg["lr"], weight_decay=cfg["weight_decay"])
+    state = {"model": model.state_dict(), "step": st["step"], "elapsed": st["elapsed"], "opt": opt.state_dict()}
     if "ema" in st:
         state["ema"] = drop_pc(st["ema"], model_cfg)
     torch.save(state, out / "ckpt.pt")
     print(f"wrote {out / 'ckpt.pt'} (step {st['step']}, {st['elapsed'] / 60:.0f} min) from {run}")
+    return out / "ckpt.pt"
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--run", required=True, help="the full model's run folder (ckpt.pt, config.json)")
+    p.add_argument("--out", required=True)
+    a = p.parse_args()
+    ablate(a.run, a.out)
 
 
 if __name__ == "__main__":

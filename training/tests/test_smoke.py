@@ -11,6 +11,7 @@ import pytest
 torch = pytest.importorskip("torch")
 ort = pytest.importorskip("onnxruntime")
 
+from hmd2_training.ablate import ablate
 from hmd2_training.config import ModelConfig, TrainConfig
 from hmd2_training.export import export
 from hmd2_training.train import train
@@ -70,6 +71,14 @@ def test_train_export_and_run_in_the_engine(dataset, tmp_path):
     train(cfg)
     log = [json.loads(l) for l in (tmp_path / "regressor" / "log.jsonl").read_text().splitlines()]
     assert log[-1]["step"] == 5 and sum(1 for r in log if r["step"] == 1) == 1
+
+    # The no-PC ablation starts from the full model's checkpoint and resumes as diffusion_nopc.
+    ablate(tmp_path / "diffusion", tmp_path / "ablation")
+    cfg = small("diffusion_nopc", dataset, tmp_path / "ablation")
+    cfg.max_steps, cfg.l1_loss = 5, 1
+    train(cfg)
+    log = [json.loads(l) for l in (tmp_path / "ablation" / "log.jsonl").read_text().splitlines()]
+    assert [r["step"] for r in log] == [4, 5] and all(np.isfinite(r["loss"]) for r in log)
 
 
 def test_mirror_of_real_windows(dataset):
