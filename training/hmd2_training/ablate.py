@@ -7,7 +7,7 @@ no-PC denoiser that computes exactly the full model with the PC dropped (classif
 w = 0). ``train --kind diffusion_nopc`` then resumes from the written ``ckpt.pt`` (fresh Adam
 moments, the step count and elapsed minutes of the source, so lr schedules line up).
 
-    python -m hmd2_training.ablate --run ../checkpoints/hmd2 --out ../checkpoints/hmd2_nopc_ft
+    python -m hmd2_training.ablate --run ../checkpoints/hmd2 --out ../checkpoints/hmd2_nopc
 """
 import argparse
 import json
