@@ -51,6 +51,7 @@ def write(package, run, report, machine, notes=""):
               + (f" --position-loss {cfg['position_loss']:g}" if cfg.get("position_loss") else "")
               + (f" --t-focus {cfg['t_focus']:g} --t-focus-from {cfg['t_focus_from']}" if cfg.get("t_focus") else "")
               + (" --l1-loss 1" if cfg.get("l1_loss") else "")
+              + (f" --pc-noise {cfg['pc_noise']:g}" if cfg.get("pc_noise") else "")
               + (f" --mirror {cfg['mirror']:g}" if cfg.get("mirror") else "")
               + (f" --ema {cfg['ema']:g}" if cfg.get("ema") else "")
               + "` (resumed across sessions from `ckpt.pt`; `--max-minutes` counts the time already spent)  ",

@@ -48,6 +48,10 @@ class TrainConfig:
     lr_final_frac: float = 0.05
     cond_drop_pc: float = 0.2   # probability of dropping the PC condition (classifier-free guidance)
     cond_drop_image: float = 0.2
+    # Std of Gaussian noise added to the normalised PC feature of training windows (0 = none): an
+    # information bottleneck, so the denoiser keeps the coarse scene (the floor) and cannot key on
+    # the fine detail of one training scene. Never applied at validation or inference.
+    pc_noise: float = 0.0
     velocity_loss: float = 1.0  # weight of the frame-to-frame rotation difference loss
     # Weight of the joint-position loss (EDGE's FK loss): the mean Euclidean error (m) of the
     # joints relative to the head, i.e. the MPJPE of the stitched body. 0 = rotations only.

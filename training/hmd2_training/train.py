@@ -142,6 +142,8 @@ def train(cfg: TrainConfig, pc_ae_dir=None):
         x_t = D.q_sample(b["motion"], t, alphas, noise)
         keep_pc = torch.from_numpy((rng.random(B) >= (cfg.cond_drop_pc if train_mode else 0)).astype(np.float32))
         pc = b.get("pc", torch.zeros(B, T, 0))
+        if train_mode and cfg.pc_noise > 0:
+            pc = pc + cfg.pc_noise * torch.randn_like(pc)
         x0 = model(x_t, t.float(), b["head"], pc, keep_pc, torch.zeros(B, T, 0), torch.zeros(B))
         return motion_loss(x0, b["motion"], b["valid"], cfg.velocity_loss, l1=bool(cfg.l1_loss),
                            position_weight=cfg.position_loss, skeleton=split.skeleton, offsets=b["offsets"])

@@ -39,7 +39,7 @@ def dataset(tmp_path_factory):
 
 def small(kind, data, out):
     return TrainConfig(data=str(data / "tensors"), out=str(out), kind=kind, batch=4, max_steps=3, log_every=1,
-                       val_every=1, ckpt_every=2, position_loss=0.5, t_focus=0.5, ema=0.9, mirror=0.5, model=ModelConfig(width=32, layers=1, heads=2, encoder_hidden=32,
+                       val_every=1, ckpt_every=2, position_loss=0.5, t_focus=0.5, ema=0.9, mirror=0.5, pc_noise=0.5, model=ModelConfig(width=32, layers=1, heads=2, encoder_hidden=32,
                                                                      pc_dim=16, dropout=0.0))
 
 

@@ -256,7 +256,8 @@ fn cell(m: &Metrics, k: &str) -> String {
     // Small quantities (FID, Diversity of a compact feature space) keep three significant digits.
     let fmt = |x: f64| if x != 0.0 && x.abs() < 1.0 { format!("{x:.3}") } else { format!("{x:.2}") };
     match m.get(k) {
-        Some(v) if v.std > 0.0 => format!("{} ± {}", fmt(v.mean), fmt(v.std)),
+        // Identical samples (τ = 0, or a deterministic model) differ only by f32 round-off.
+        Some(v) if v.std > 1e-5 * v.mean.abs() => format!("{} ± {}", fmt(v.mean), fmt(v.std)),
         Some(v) => fmt(v.mean),
         None => "–".into(),
     }
@@ -338,4 +339,19 @@ pub fn write(dir: &Path, r: &Report) -> anyhow::Result<()> {
     }
     std::fs::write(dir.join("report.md"), md)?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn cell_drops_the_spread_of_identical_samples_only() {
+        let mut m = Metrics::new();
+        m.insert("same", MeanStd::of(&[7.53, 7.53 + 1e-7, 7.53]));
+        m.insert("spread", MeanStd::of(&[7.6, 7.7]));
+        assert_eq!(cell(&m, "same"), "7.53");
+        assert_eq!(cell(&m, "spread"), "7.65 ± 0.050");
+        assert_eq!(cell(&m, "missing"), "–");
+    }
 }
