@@ -150,5 +150,11 @@ fn dataset_sequences_are_consistent() {
     }
     assert!(m["overall"]["mpjpe_cm"]["mean"].as_f64().unwrap() > 0.0);
     assert_eq!(m["per_sequence"].as_array().unwrap().len(), 1);
-    assert!(std::fs::read_to_string(rep.join("report.md")).unwrap().contains("| model |"));
+    let md = std::fs::read_to_string(rep.join("report.md")).unwrap();
+    assert!(md.contains("| model |") && md.contains("## Per style"));
+    let styles = m["per_style"].as_object().unwrap();
+    assert!(!styles.is_empty());
+    for style in styles.keys() {
+        assert!(md.contains(&format!("| {style} | ")), "no row for style {style}");
+    }
 }

@@ -325,6 +325,22 @@ pub fn write(dir: &Path, r: &Report) -> anyhow::Result<()> {
         }
     }
     if let Some(first) = r.models.first() {
+        // The split holds out whole styles, so the overall numbers are a mix of a few styles.
+        writeln!(md, "\n## Per style (held-out), MPJPE / Lower PE\n")?;
+        let header: Vec<&str> = r.models.iter().map(|m| m.name.as_str()).collect();
+        writeln!(md, "| style | {} |\n|---|{}", header.join(" | "), "---|".repeat(header.len()))?;
+        for style in first.per_style.keys() {
+            let cells: Vec<String> = r
+                .models
+                .iter()
+                .map(|m| {
+                    m.per_style
+                        .get(style)
+                        .map_or("–".into(), |v| format!("{} / {}", cell(v, "mpjpe_cm"), cell(v, "lower_pe_cm")))
+                })
+                .collect();
+            writeln!(md, "| {style} | {} |", cells.join(" | "))?;
+        }
         writeln!(md, "\n## Per content (activity), sorted by {}'s MPJPE\n", first.name)?;
         let mut contents: Vec<(&String, f64)> =
             first.per_content.iter().map(|(k, v)| (k, v["mpjpe_cm"].mean)).collect();
