@@ -15,8 +15,9 @@ METRICS = [("mpjpe_cm", "MPJPE (cm)"), ("hand_pe_cm", "Hand PE (cm)"), ("upper_p
 
 
 def fmt(v):
-    # A std of float round-off (deterministic sampling, τ = 0) is no spread.
-    return f"{v['mean']:.3g} ± {v['std']:.2g}" if v.get("std", 0) > 1e-9 else f"{v['mean']:.3g}"
+    # A std of float round-off (deterministic sampling, τ = 0) is no spread: the rule of report.md
+    # (crates/hmd2-cli/src/eval/report.rs, `cell`).
+    return f"{v['mean']:.3g} ± {v['std']:.2g}" if v.get("std", 0) > 1e-5 * abs(v["mean"]) else f"{v['mean']:.3g}"
 
 
 def write(package, run, report, machine, notes=""):

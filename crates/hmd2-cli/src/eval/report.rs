@@ -325,10 +325,11 @@ pub fn write(dir: &Path, r: &Report) -> anyhow::Result<()> {
         }
     }
     if let Some(first) = r.models.first() {
+        let header: Vec<&str> = r.models.iter().map(|m| m.name.as_str()).collect();
+        let columns = format!("{} |\n|---|{}", header.join(" | "), "---|".repeat(header.len()));
         // The split holds out whole styles, so the overall numbers are a mix of a few styles.
         writeln!(md, "\n## Per style (held-out), MPJPE / Lower PE\n")?;
-        let header: Vec<&str> = r.models.iter().map(|m| m.name.as_str()).collect();
-        writeln!(md, "| style | {} |\n|---|{}", header.join(" | "), "---|".repeat(header.len()))?;
+        writeln!(md, "| style | {columns}")?;
         for style in first.per_style.keys() {
             let cells: Vec<String> = r
                 .models
@@ -345,8 +346,7 @@ pub fn write(dir: &Path, r: &Report) -> anyhow::Result<()> {
         let mut contents: Vec<(&String, f64)> =
             first.per_content.iter().map(|(k, v)| (k, v["mpjpe_cm"].mean)).collect();
         contents.sort_by(|a, b| a.1.total_cmp(&b.1));
-        let header: Vec<&str> = r.models.iter().map(|m| m.name.as_str()).collect();
-        writeln!(md, "| content | {} |\n|---|{}", header.join(" | "), "---|".repeat(header.len()))?;
+        writeln!(md, "| content | {columns}")?;
         for (c, _) in contents {
             let cells: Vec<String> =
                 r.models.iter().map(|m| m.per_content.get(c).map_or("–".into(), |v| cell(v, "mpjpe_cm"))).collect();
