@@ -68,6 +68,10 @@ class TrainConfig:
     ckpt_every: int = 500
     snapshot_every: int = 0     # > 0: also keep the weights every N steps in <out>/snapshots/<step>.pt
     mirror: float = 0.0         # fraction of training windows mirrored left-right (mirror.py); 0 = none
+    # A second tensor folder (e.g. `hmd2 dataset --stoop-max-deg`, the same clips with the trunk
+    # bent forward) whose train split fills a fraction extra_fraction of every batch.
+    extra_data: str = ""
+    extra_fraction: float = 0.0
     ema: float = 0.0            # > 0: decay per step of a weight EMA; model.pt and snapshots hold it
     seed: int = 0
     threads: int = 1

@@ -9,6 +9,8 @@ with the whole table in ``<run>/selection.json``. The test split is never looked
 ``--limit`` takes the first N validation sequences by name (all of dataset-1 for small N): select on
 the whole split (``--limit 1000``). ``--from-step`` keeps one training phase's snapshots and
 ``--extra name=path`` adds other weights (e.g. the previous selection) to the same comparison.
+``--also-sequences DIR`` adds another build's validation split (e.g. the stooped build of
+``hmd2 dataset --stoop-max-deg``); the criterion is then the mean MPJPE over all the sets.
 """
 import argparse
 import json
@@ -36,7 +38,8 @@ def candidates(snapshots, every: int, averages):
     return out
 
 
-def select(run, pc_ae, sequences, limit, every, averages, steps, samples, hmd2, from_step=0, extra=(), temperature=1.0):
+def select(run, pc_ae, sequences, limit, every, averages, steps, samples, hmd2, from_step=0, extra=(), temperature=1.0,
+           also=()):
     run = pathlib.Path(run)
     snapshots = sorted((p for p in (run / "snapshots").glob("*.pt") if int(p.stem) > from_step), key=lambda p: int(p.stem))
     if not snapshots:
@@ -57,21 +60,29 @@ def select(run, pc_ae, sequences, limit, every, averages, steps, samples, hmd2, 
             export(r, tmp / name, pc_ae, pathlib.Path(sequences) / "tensors" / "train" / "skeleton.json",
                    name=name, steps=steps, temperature=temperature)
             models += ["--model", str(tmp / name)]
-        subprocess.run([hmd2, "eval", "--sequences", str(sequences), "--subset", "val", "--limit", str(limit),
-                        "--samples", str(samples), "--motion-encoder", str(ROOT / "models" / "motion-encoder"),
-                        "--report", str(tmp / "report"), *models], check=True)
-        report = json.loads((tmp / "report" / "report.json").read_text())
-    rows = {m["name"]: {k: m["overall"][k]["mean"] for k in ("mpjpe_cm", "lower_pe_cm", "hand_pe_cm", "fid")}
-            for m in report["models"]}
+        per_set = {}
+        for i, seqs in enumerate([sequences, *also]):
+            subprocess.run([hmd2, "eval", "--sequences", str(seqs), "--subset", "val", "--limit", str(limit),
+                            "--samples", str(samples), "--motion-encoder", str(ROOT / "models" / "motion-encoder"),
+                            "--report", str(tmp / f"report{i}"), *models], check=True)
+            report = json.loads((tmp / f"report{i}" / "report.json").read_text())
+            per_set[str(seqs)] = {m["name"]: {k: m["overall"][k]["mean"] for k in ("mpjpe_cm", "lower_pe_cm", "hand_pe_cm", "fid")}
+                                  for m in report["models"]}
+    sets = list(per_set.values())
+    rows = {n: {k: sum(s[n][k] for s in sets) / len(sets) for k in sets[0][n]} for n in sets[0]}
     best = min(rows, key=lambda n: rows[n]["mpjpe_cm"])
     torch.save(average(cands[best]), run / "model.pt")
-    result = {"criterion": "validation MPJPE", "subset": "val", "limit": limit, "samples": samples, "steps": steps,
+    result = {"criterion": "validation MPJPE" + (f", mean over {len(sets)} builds" if len(sets) > 1 else ""),
+              "subset": "val", "limit": limit, "samples": samples, "steps": steps,
               "temperature": temperature,
               "from_step": from_step,
               "chosen": best, "snapshots": [p.name for p in cands[best]], "candidates": rows}
+    if len(sets) > 1:
+        result["per_build"] = per_set
     (run / "selection.json").write_text(json.dumps(result, indent=2))
     for n, v in sorted(rows.items(), key=lambda kv: kv[1]["mpjpe_cm"]):
-        print(f"{n:>20}  MPJPE {v['mpjpe_cm']:.2f}  Lower {v['lower_pe_cm']:.2f}  Hand {v['hand_pe_cm']:.2f}  FID {v['fid']:.3f}")
+        each = "  ".join(f"{s[n]['mpjpe_cm']:.2f}/{s[n]['lower_pe_cm']:.2f}" for s in sets) if len(sets) > 1 else ""
+        print(f"{n:>20}  MPJPE {v['mpjpe_cm']:.2f}  Lower {v['lower_pe_cm']:.2f}  Hand {v['hand_pe_cm']:.2f}  FID {v['fid']:.3f}  {each}")
     print(f"chose {best}: {run / 'model.pt'}")
     return result
 
@@ -91,8 +102,11 @@ def main():
     p.add_argument("--from-step", type=int, default=0, help="only snapshots after this step (a new training phase)")
     p.add_argument("--extra", nargs="*", default=[], metavar="NAME=PATH",
                    help="more candidate weights, e.g. the previously selected model.pt")
+    p.add_argument("--also-sequences", nargs="*", default=[], metavar="DIR",
+                   help="more builds whose validation split joins the criterion (mean MPJPE over the builds)")
     a = p.parse_args()
-    select(a.run, a.pc_ae, a.sequences, a.limit, a.every, a.average, a.steps, a.samples, a.hmd2, a.from_step, a.extra, a.temperature)
+    select(a.run, a.pc_ae, a.sequences, a.limit, a.every, a.average, a.steps, a.samples, a.hmd2, a.from_step, a.extra,
+           a.temperature, a.also_sequences)
 
 
 if __name__ == "__main__":

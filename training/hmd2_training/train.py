@@ -98,6 +98,15 @@ def train(cfg: TrainConfig, pc_ae_dir=None):
                 encode_pc_features(ae, s)
         if cfg.mirror > 0 and train_split.pc_features_mirrored is None:
             encode_pc_features(ae, train_split, mirrored=True)
+    extra_split = Split(cfg.extra_data, "train") if cfg.extra_data and cfg.extra_fraction > 0 else None
+    if extra_split is not None:
+        if extra_split.skeleton["names"] != train_split.skeleton["names"]:
+            raise SystemExit(f"{cfg.extra_data}: its skeleton differs from {cfg.data}'s")
+        if need_pc and extra_split.pc_features is None:
+            encode_pc_features(ae, extra_split)
+        if need_pc and cfg.mirror > 0 and extra_split.pc_features_mirrored is None:
+            encode_pc_features(ae, extra_split, mirrored=True)
+    n_extra = round(cfg.extra_fraction * cfg.batch) if extra_split is not None else 0
     # Left-right mirroring of a fraction cfg.mirror of the training windows (mirror.py).
     mirror = Mirror.from_split(train_split) if cfg.mirror > 0 else None
     model = build_model(cfg)
@@ -159,8 +168,10 @@ def train(cfg: TrainConfig, pc_ae_dir=None):
         model.train()
         for g in opt.param_groups:
             g["lr"] = lr_at((time.time() - t_start) / 60)
-        idx = rng.choice(len(train_split), size=cfg.batch, replace=False)
-        loss = loss_on(train_split, idx, True)
+        loss = 0.0
+        for split, n in ((train_split, cfg.batch - n_extra), (extra_split, n_extra)):
+            if n > 0:
+                loss = loss + loss_on(split, rng.choice(len(split), size=n, replace=False), True) * (n / cfg.batch)
         opt.zero_grad(set_to_none=True)
         loss.backward()
         torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
@@ -225,6 +236,7 @@ def main():
     p.add_argument("--data", required=True)
     p.add_argument("--out", required=True)
     p.add_argument("--pc-ae", help="run folder of the PC autoencoder (for --kind diffusion)")
+    p.add_argument("--extra-data", default="", help="a second tensor folder (e.g. a stooped build) for --extra-fraction")
     for f in dataclasses.fields(TrainConfig):
         if f.type in (int, float, "int", "float") and f.name not in ("seed",):
             p.add_argument("--" + f.name.replace("_", "-"), type=type(f.default), default=f.default)
@@ -235,7 +247,7 @@ def main():
     p.add_argument("--sample-steps", type=int, default=DiffusionConfig.sample_steps)
     a = p.parse_args()
     model = ModelConfig(width=a.width, layers=a.layers, heads=a.heads)
-    cfg = TrainConfig(data=a.data, out=a.out, kind=a.kind, model=model,
+    cfg = TrainConfig(data=a.data, out=a.out, kind=a.kind, model=model, extra_data=a.extra_data,
                       diffusion=DiffusionConfig(sample_steps=a.sample_steps),
                       **{f.name: getattr(a, f.name) for f in dataclasses.fields(TrainConfig)
                          if f.type in (int, float, "int", "float")})

@@ -37,19 +37,46 @@ def dataset(tmp_path_factory):
     return out
 
 
+@pytest.fixture(scope="module")
+def stooped(dataset, tmp_path_factory):
+    """The same clips with the trunk bent forward (`--stoop-max-deg`), for `extra_data`."""
+    out = tmp_path_factory.mktemp("stooped")
+    subprocess.run([str(hmd2_binary()), "dataset", "--bvh", str(BANDAI), "--out", str(out), "--limit", "24",
+                    "--window", "32", "--stride", "16", "--stoop-min-deg", "20", "--stoop-max-deg", "40"],
+                   check=True, capture_output=True)
+    return out
+
+
+def test_stooped_build_pairs_with_the_plain_one(dataset, stooped):
+    names = sorted(p.name for p in (dataset / "sequences").iterdir())
+    assert names == sorted(p.name for p in (stooped / "sequences").iterdir())
+    for n in names[:4]:
+        plain = json.loads((dataset / "sequences" / n / "hmd2.json").read_text())
+        bent = json.loads((stooped / "sequences" / n / "hmd2.json").read_text())
+        assert plain["stoop_deg"] == 0 and 20 <= bent["stoop_deg"] <= 40
+        assert plain["T_world_clip"]["xyzw"] == bent["T_world_clip"]["xyzw"]  # the same draws
+    a = np.load(dataset / "tensors" / "train" / "head_features.npy")
+    b = np.load(stooped / "tensors" / "train" / "head_features.npy")
+    assert a.shape == b.shape and np.abs(a - b).max() > 0.01
+
+
 def small(kind, data, out):
     return TrainConfig(data=str(data / "tensors"), out=str(out), kind=kind, batch=4, max_steps=3, log_every=1,
                        val_every=1, ckpt_every=2, position_loss=0.5, t_focus=0.5, ema=0.9, mirror=0.5, pc_noise=0.5, model=ModelConfig(width=32, layers=1, heads=2, encoder_hidden=32,
                                                                      pc_dim=16, dropout=0.0))
 
 
-def test_train_export_and_run_in_the_engine(dataset, tmp_path):
+def test_train_export_and_run_in_the_engine(dataset, stooped, tmp_path):
     torch.set_num_threads(1)
     ae = tmp_path / "pc_ae"
     train(small("pc_autoencoder", dataset, ae))
     for kind in ["diffusion", "diffusion_nopc", "regressor", "motion_autoencoder"]:
         run = tmp_path / kind
-        train(small(kind, dataset, run), pc_ae_dir=ae if kind == "diffusion" else None)
+        cfg = small(kind, dataset, run)
+        if kind == "diffusion":
+            # Half of each batch from the stooped build (its PC features are encoded on the way).
+            cfg.extra_data, cfg.extra_fraction = str(stooped / "tensors"), 0.5
+        train(cfg, pc_ae_dir=ae if kind == "diffusion" else None)
         log = [json.loads(l) for l in (run / "log.jsonl").read_text().splitlines()]
         assert log[-1]["step"] == 3 and np.isfinite(log[-1]["loss"])
         pkg = tmp_path / f"pkg_{kind}"

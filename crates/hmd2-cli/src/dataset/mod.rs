@@ -23,6 +23,7 @@
 //! does not depend on which other clips are built.
 
 pub mod scene;
+pub mod stoop;
 pub mod tensors;
 
 use std::collections::BTreeMap;
@@ -63,6 +64,14 @@ pub struct DatasetArgs {
     /// Frames between window starts.
     #[arg(long, default_value_t = 30)]
     stride: usize,
+    /// Stoop every clip: bend its trunk forward by an angle drawn uniformly from
+    /// [`--stoop-min-deg`, this] (degrees), pelvis and legs untouched ([`stoop`]). The scene,
+    /// world frame and noise are drawn as without it, so a stooped build pairs clip by clip with
+    /// a plain one of the same seed. 0 = no stoop.
+    #[arg(long, default_value_t = 0.0)]
+    stoop_max_deg: f32,
+    #[arg(long, default_value_t = 0.0)]
+    stoop_min_deg: f32,
 }
 
 /// A clip found on disk with its labels.
@@ -93,6 +102,9 @@ pub struct SequenceMeta {
     /// Floor height in the world frame (m).
     pub floor_z_world: f32,
     pub trajectory_noise: bool,
+    /// Trunk flexion applied to the clip (degrees, `--stoop-max-deg`); 0 for a plain clip.
+    #[serde(default)]
+    pub stoop_deg: f32,
     pub frames_60hz: usize,
     pub scene: serde_json::Value,
 }
@@ -135,6 +147,14 @@ pub fn run(args: &DatasetArgs) -> anyhow::Result<()> {
     if clips.is_empty() {
         bail!("{}: no *.bvh or *.bvh.gz clips found", args.bvh.display());
     }
+    if !(0.0..=90.0).contains(&args.stoop_max_deg) || !(0.0..=args.stoop_max_deg).contains(&args.stoop_min_deg) {
+        bail!(
+            "--stoop-min-deg/--stoop-max-deg: need 0 ≤ min ≤ max ≤ 90, got {} and {}",
+            args.stoop_min_deg,
+            args.stoop_max_deg
+        );
+    }
+    let stoop_deg = (args.stoop_max_deg > 0.0).then_some((args.stoop_min_deg, args.stoop_max_deg));
     if let Some(n) = args.limit {
         // Spread a limited build over the styles instead of taking one content's clips.
         clips = spread(clips, n);
@@ -154,7 +174,7 @@ pub fn run(args: &DatasetArgs) -> anyhow::Result<()> {
         clips
             .par_iter()
             .map(|c| {
-                let r = build_sequence(c, &seq_dir, head_frame, args.seed, args.trajectory_noise)
+                let r = build_sequence(c, &seq_dir, head_frame, args.seed, args.trajectory_noise, stoop_deg)
                     .with_context(|| format!("clip {}", c.path.display()));
                 bar.inc(1);
                 r
@@ -321,12 +341,22 @@ fn build_sequence(
     head_frame: Quat,
     seed: u64,
     noise: bool,
+    stoop_range_deg: Option<(f32, f32)>,
 ) -> anyhow::Result<SequenceMeta> {
     let clip_seed = seed ^ hash_name(&clip.name);
     let mut rng = ChaCha8Rng::seed_from_u64(clip_seed);
     let mut motion = load_clip(&clip.path)?;
     motion.skeleton.head_frame = head_frame;
     let floor_clip = floor_height(&motion);
+    // Its own stream, so that every other draw matches the plain build of the same seed.
+    let stoop_deg = match stoop_range_deg {
+        Some((lo, hi)) => {
+            let deg = ChaCha8Rng::seed_from_u64(clip_seed ^ 0x5700_9000).gen_range(lo..=hi);
+            stoop::stoop(&mut motion, deg.to_radians(), stoop::NECK_RETURN)?;
+            deg
+        }
+        None => 0.0,
+    };
 
     // World frame: random yaw; the first head position lands in [−1, 1]³.
     let T_clip_head0 = motion.T_world_head().first().copied().context("clip has no frames")?;
@@ -398,6 +428,7 @@ fn build_sequence(
         head_frame_xyzw: hmd2_core::rotation::quat_to_xyzw(head_frame),
         floor_z_world: floor_world,
         trajectory_noise: noise,
+        stoop_deg,
         frames_60hz: n,
         scene: serde_json::to_value(&desc)?,
     };
