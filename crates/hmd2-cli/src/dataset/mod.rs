@@ -72,6 +72,36 @@ pub struct DatasetArgs {
     stoop_max_deg: f32,
     #[arg(long, default_value_t = 0.0)]
     stoop_min_deg: f32,
+    /// Which styles are held out (docs/dataset.md): `v1` (the shipped models' split) or `v2`
+    /// (validation also holds dataset-2 `exhausted`, a low-posture style; the test is v1's).
+    #[arg(long, value_enum, default_value_t = SplitVersion::V1)]
+    split: SplitVersion,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum SplitVersion {
+    V1,
+    V2,
+}
+
+impl SplitVersion {
+    pub fn val_styles(self) -> &'static [&'static str] {
+        match self {
+            SplitVersion::V1 => &VAL_STYLES,
+            SplitVersion::V2 => &VAL_STYLES_V2,
+        }
+    }
+
+    /// The split of a clip of `style`.
+    pub fn split_of(self, style: &str) -> &'static str {
+        if TEST_STYLES.contains(&style) {
+            "test"
+        } else if self.val_styles().contains(&style) {
+            "val"
+        } else {
+            "train"
+        }
+    }
 }
 
 /// A clip found on disk with its labels.
@@ -130,17 +160,11 @@ impl From<IsoJson> for Iso3 {
 
 /// The style hold-out (DESIGN.md §4: the test split measures generalisation to unseen styles).
 pub const VAL_STYLES: [&str; 3] = ["dataset-2_youthful", "dataset-1_childish", "dataset-1_happy"];
+/// Split v2's validation styles: v1's plus dataset-2 `exhausted`, so that validation holds a
+/// low-posture style as the test does (docs/results/README.md, "What would unblock it").
+pub const VAL_STYLES_V2: [&str; 4] =
+    ["dataset-2_youthful", "dataset-2_exhausted", "dataset-1_childish", "dataset-1_happy"];
 pub const TEST_STYLES: [&str; 3] = ["dataset-2_elderly", "dataset-1_old", "dataset-1_tired"];
-
-pub fn split_of(style: &str) -> &'static str {
-    if TEST_STYLES.contains(&style) {
-        "test"
-    } else if VAL_STYLES.contains(&style) {
-        "val"
-    } else {
-        "train"
-    }
-}
 
 pub fn run(args: &DatasetArgs) -> anyhow::Result<()> {
     let mut clips = find_clips(&args.bvh)?;
@@ -185,11 +209,12 @@ pub fn run(args: &DatasetArgs) -> anyhow::Result<()> {
     let mut split: BTreeMap<&str, Vec<String>> = BTreeMap::new();
     for r in results {
         let meta = r?;
-        split.entry(split_of(&meta.style)).or_default().push(meta.name);
+        split.entry(args.split.split_of(&meta.style)).or_default().push(meta.name);
     }
     let split_json = serde_json::json!({
         "rule": "hold out whole styles: val and test styles never appear in train",
-        "val_styles": VAL_STYLES,
+        "version": format!("{:?}", args.split).to_lowercase(),
+        "val_styles": args.split.val_styles(),
         "test_styles": TEST_STYLES,
         "train": split.get("train").cloned().unwrap_or_default(),
         "val": split.get("val").cloned().unwrap_or_default(),
@@ -450,5 +475,23 @@ fn add_slam_noise(rng: &mut ChaCha8Rng, T_world_device: &mut [Iso3]) {
         t.translation += walk + j;
         let axis_angle = Vec3::new(rot.sample(rng), rot.sample(rng), rot.sample(rng));
         t.rotation = (Quat::from_scaled_axis(axis_angle) * t.rotation).normalize();
+    }
+}
+
+#[cfg(test)]
+mod split_tests {
+    use super::*;
+
+    #[test]
+    fn v2_moves_exhausted_to_validation_and_keeps_the_test() {
+        assert_eq!(SplitVersion::V1.split_of("dataset-2_exhausted"), "train");
+        assert_eq!(SplitVersion::V2.split_of("dataset-2_exhausted"), "val");
+        for v in [SplitVersion::V1, SplitVersion::V2] {
+            assert_eq!(v.split_of("dataset-2_youthful"), "val");
+            assert_eq!(v.split_of("dataset-2_normal"), "train");
+            for t in TEST_STYLES {
+                assert_eq!(v.split_of(t), "test");
+            }
+        }
     }
 }
