@@ -68,9 +68,10 @@ class TrainConfig:
     ckpt_every: int = 500
     snapshot_every: int = 0     # > 0: also keep the weights every N steps in <out>/snapshots/<step>.pt
     mirror: float = 0.0         # fraction of training windows mirrored left-right (mirror.py); 0 = none
-    # A second tensor folder (e.g. `hmd2 dataset --stoop-max-deg`, the same clips with the trunk
-    # bent forward) whose train split fills a fraction extra_fraction of every batch.
-    extra_data: str = ""
+    # Further tensor folders of the same clips (`hmd2 dataset --seed S`: other scenes, world frames
+    # and SLAM noise; `--stoop-max-deg`: the trunk bent forward) whose train splits fill a fraction
+    # extra_fraction of every batch, shared evenly. A single path (older configs) counts as one.
+    extra_data: list = field(default_factory=list)
     extra_fraction: float = 0.0
     ema: float = 0.0            # > 0: decay per step of a weight EMA; model.pt and snapshots hold it
     seed: int = 0

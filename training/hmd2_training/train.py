@@ -98,15 +98,19 @@ def train(cfg: TrainConfig, pc_ae_dir=None):
                 encode_pc_features(ae, s)
         if cfg.mirror > 0 and train_split.pc_features_mirrored is None:
             encode_pc_features(ae, train_split, mirrored=True)
-    extra_split = Split(cfg.extra_data, "train") if cfg.extra_data and cfg.extra_fraction > 0 else None
-    if extra_split is not None:
-        if extra_split.skeleton["names"] != train_split.skeleton["names"]:
-            raise SystemExit(f"{cfg.extra_data}: its skeleton differs from {cfg.data}'s")
-        if need_pc and extra_split.pc_features is None:
-            encode_pc_features(ae, extra_split)
-        if need_pc and cfg.mirror > 0 and extra_split.pc_features_mirrored is None:
-            encode_pc_features(ae, extra_split, mirrored=True)
-    n_extra = round(cfg.extra_fraction * cfg.batch) if extra_split is not None else 0
+    extra_dirs = [cfg.extra_data] if isinstance(cfg.extra_data, str) else list(cfg.extra_data)
+    extra_splits = [Split(d, "train") for d in extra_dirs if d] if cfg.extra_fraction > 0 else []
+    for d, s in zip(extra_dirs, extra_splits):
+        if s.skeleton["names"] != train_split.skeleton["names"]:
+            raise SystemExit(f"{d}: its skeleton differs from {cfg.data}'s")
+        if need_pc and s.pc_features is None:
+            encode_pc_features(ae, s)
+        if need_pc and cfg.mirror > 0 and s.pc_features_mirrored is None:
+            encode_pc_features(ae, s, mirrored=True)
+    # Windows per batch from each split: the extra ones share round(extra_fraction · batch) evenly.
+    n_extra = round(cfg.extra_fraction * cfg.batch) if extra_splits else 0
+    per_split = [(train_split, cfg.batch - n_extra)] + [
+        (s, n_extra // len(extra_splits) + (i < n_extra % len(extra_splits))) for i, s in enumerate(extra_splits)]
     # Left-right mirroring of a fraction cfg.mirror of the training windows (mirror.py).
     mirror = Mirror.from_split(train_split) if cfg.mirror > 0 else None
     model = build_model(cfg)
@@ -169,7 +173,7 @@ def train(cfg: TrainConfig, pc_ae_dir=None):
         for g in opt.param_groups:
             g["lr"] = lr_at((time.time() - t_start) / 60)
         loss = 0.0
-        for split, n in ((train_split, cfg.batch - n_extra), (extra_split, n_extra)):
+        for split, n in per_split:
             if n > 0:
                 loss = loss + loss_on(split, rng.choice(len(split), size=n, replace=False), True) * (n / cfg.batch)
         opt.zero_grad(set_to_none=True)
@@ -236,7 +240,8 @@ def main():
     p.add_argument("--data", required=True)
     p.add_argument("--out", required=True)
     p.add_argument("--pc-ae", help="run folder of the PC autoencoder (for --kind diffusion)")
-    p.add_argument("--extra-data", default="", help="a second tensor folder (e.g. a stooped build) for --extra-fraction")
+    p.add_argument("--extra-data", nargs="+", default=[],
+                   help="more tensor folders of the same clips (other seeds' scenes, a stooped build) for --extra-fraction")
     for f in dataclasses.fields(TrainConfig):
         if f.type in (int, float, "int", "float") and f.name not in ("seed",):
             p.add_argument("--" + f.name.replace("_", "-"), type=type(f.default), default=f.default)

@@ -74,7 +74,10 @@ def test_train_export_and_run_in_the_engine(dataset, stooped, tmp_path):
         run = tmp_path / kind
         cfg = small(kind, dataset, run)
         if kind == "diffusion":
-            # Half of each batch from the stooped build (its PC features are encoded on the way).
+            # Half of each batch from two more builds of the same clips, shared (their PC features
+            # are encoded on the way); the regressor gets one folder as a plain string (old configs).
+            cfg.extra_data, cfg.extra_fraction = [str(stooped / "tensors"), str(dataset / "tensors")], 0.5
+        if kind == "regressor":
             cfg.extra_data, cfg.extra_fraction = str(stooped / "tensors"), 0.5
         train(cfg, pc_ae_dir=ae if kind == "diffusion" else None)
         log = [json.loads(l) for l in (run / "log.jsonl").read_text().splitlines()]
