@@ -99,7 +99,8 @@ def train(cfg: TrainConfig, pc_ae_dir=None):
         if cfg.mirror > 0 and train_split.pc_features_mirrored is None:
             encode_pc_features(ae, train_split, mirrored=True)
     extra_dirs = [cfg.extra_data] if isinstance(cfg.extra_data, str) else list(cfg.extra_data)
-    extra_splits = [Split(d, "train") for d in extra_dirs if d] if cfg.extra_fraction > 0 else []
+    extra_dirs = [d for d in extra_dirs if d] if cfg.extra_fraction > 0 else []
+    extra_splits = [Split(d, "train") for d in extra_dirs]
     for d, s in zip(extra_dirs, extra_splits):
         if s.skeleton["names"] != train_split.skeleton["names"]:
             raise SystemExit(f"{d}: its skeleton differs from {cfg.data}'s")
