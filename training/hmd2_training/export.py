@@ -76,14 +76,20 @@ def export_onnx(module, args, path, input_names, output_names, dynamic_batch):
                       opset_version=OPSET, dynamic_axes=axes, dynamo=False)
 
 
+INT8_METHOD = "onnxruntime.quantization.quantize_dynamic(QInt8, reduce_range=True)"
+
+
 def quantize_int8(src, dst):
     """ONNX Runtime dynamic quantisation (int8 weights, DynamicQuantizeMatMul; DESIGN.md §7).
+    ``reduce_range`` (7-bit weights): on x86 CPUs without VNNI (AVX2 only) ONNX Runtime's u8·s8
+    kernels saturate their 16-bit pair sums with full-range weights (measured: relative RMS 0.28
+    instead of 0.01 on an AMD EPYC), which onnxruntime's quantisation docs warn about.
     Returns False when onnxruntime's quantisation tools are not installed."""
     try:
         from onnxruntime.quantization import QuantType, quantize_dynamic
     except ImportError:
         return False
-    quantize_dynamic(str(src), str(dst), weight_type=QuantType.QInt8)
+    quantize_dynamic(str(src), str(dst), weight_type=QuantType.QInt8, reduce_range=True)
     return True
 
 
@@ -219,7 +225,7 @@ def export(run, out, pc_ae_run=None, skeleton_json=None, name=None, seed=0, step
     if torch_files:
         manifest["torch"] = {**torch_files, "config": "training.config.model"}
     if int8_accuracy:
-        manifest["int8"] = {"method": "onnxruntime.quantization.quantize_dynamic(QInt8)",
+        manifest["int8"] = {"method": INT8_METHOD,
                             "vs_fp32_golden": int8_accuracy}
     (out / "manifest.json").write_text(json.dumps(manifest, indent=1))
     return manifest

@@ -98,6 +98,27 @@ def test_dropping_the_pc_input_equals_the_full_model_with_the_pc_dropped():
         drop_pc(nopc.state_dict(), TINY)
 
 
+def test_adding_a_zero_pc_input_keeps_the_no_pc_model_and_then_learns_from_the_pc():
+    from hmd2_training.ablate import add_pc
+    torch.manual_seed(0)
+    nopc_cfg = ModelConfig(**{**TINY.__dict__, "pc_dim": 0})
+    nopc = Denoiser(nopc_cfg).eval()
+    for blk in nopc.blocks:
+        torch.nn.init.normal_(blk.ada.weight, std=0.1)
+    full = Denoiser(TINY).eval()
+    full.load_state_dict(add_pc(nopc.state_dict(), nopc_cfg, TINY.pc_dim))
+    a = inputs(TINY)
+    want = nopc(**dict(a, pc=torch.zeros(2, TINY.window, 0)))
+    for keep in (torch.ones(2), torch.zeros(2)):
+        assert torch.allclose(full(**dict(a, pc_keep=keep)), want, atol=1e-6)
+    # The PC columns start at zero but get a gradient, so training can use the PC.
+    full(**a).square().sum().backward()
+    at = TINY.motion_dim + TINY.head_dim
+    assert full.encoder[0].weight.grad[:, at:at + TINY.pc_dim].abs().sum() > 0
+    with pytest.raises(ValueError, match="pc_dim"):
+        add_pc(full.state_dict(), TINY, TINY.pc_dim)
+
+
 def test_regressor_shapes():
     m = HeadOnlyRegressor(TINY)
     assert m(torch.randn(2, TINY.window, 18)).shape == (2, TINY.window, TINY.motion_dim)
