@@ -66,9 +66,11 @@ def motion_loss(pred, target, valid, velocity_weight: float, l1: bool = False,
 
 
 @torch.no_grad()
-def encode_pc_features(ae: PCAutoencoder, split: Split, chunk: int = 4096, mirrored: bool = False):
+def encode_pc_features(ae: PCAutoencoder, split: Split, chunk: int = 256, mirrored: bool = False):
     """Writes ``pc_features.npy`` [F, 128] float16 for every voxel row of the split (with
-    ``mirrored``, ``pc_features_mirrored.npy``: the features of the left-right mirrored grids)."""
+    ``mirrored``, ``pc_features_mirrored.npy``: the features of the left-right mirrored grids).
+    Chunks of 256 grids keep the conv activations in cache: 3.1 s per 4,096 grids against 4.6 s
+    in one chunk of 4,096 (one thread, AMD EPYC, session 10)."""
     ae.eval()
     F_ = split.voxels_u8.shape[0]
     path = split.dir / ("pc_features_mirrored.npy" if mirrored else "pc_features.npy")
