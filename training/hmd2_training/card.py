@@ -20,7 +20,7 @@ def fmt(v):
     return f"{v['mean']:.3g} ± {v['std']:.2g}" if v.get("std", 0) > 1e-5 * abs(v["mean"]) else f"{v['mean']:.3g}"
 
 
-def write(package, run, report, machine, notes=""):
+def write(package, run, report, machine, notes="", report_name=None):
     package, run = pathlib.Path(package), pathlib.Path(run)
     m = json.loads((package / "manifest.json").read_text())
     log = [json.loads(l) for l in (run / "log.jsonl").read_text().splitlines() if l.strip()]
@@ -55,6 +55,9 @@ def write(package, run, report, machine, notes=""):
               + (f" --pc-noise {cfg['pc_noise']:g}" if cfg.get("pc_noise") else "")
               + (f" --mirror {cfg['mirror']:g}" if cfg.get("mirror") else "")
               + (f" --ema {cfg['ema']:g}" if cfg.get("ema") else "")
+              + (f" --extra-data {' '.join(extra)} --extra-fraction {cfg['extra_fraction']:g}"
+                 if (extra := [cfg["extra_data"]] if isinstance(cfg.get("extra_data"), str) else cfg.get("extra_data") or [])
+                 and cfg.get("extra_fraction") else "")
               + "` (resumed across sessions from `ckpt.pt`; `--max-minutes` counts the time already spent)  ",
               f"{last.get('step', 0)} steps of batch {cfg['batch']} in {last.get('minutes', 0):.1f} min on {machine}, "
               f"one thread, sharing the machine with other jobs (two trainings and builds on 2 cores). Final train loss {last.get('loss', float('nan')):.4g}"
@@ -63,7 +66,7 @@ def write(package, run, report, machine, notes=""):
               "with a longer run (the training resumes from `ckpt.pt`).", ""]
     if report:
         r = json.loads(pathlib.Path(report).read_text())
-        mine = [x for x in r["models"] if x["name"] == m["name"]]
+        mine = [x for x in r["models"] if x["name"] == (report_name or m["name"])]
         if mine:
             x = mine[0]
             lines += ["## Test-split metrics", "",
@@ -91,8 +94,9 @@ def main():
     p.add_argument("--report")
     p.add_argument("--machine", default="2-core Intel Xeon KVM guest")
     p.add_argument("--notes", default="")
+    p.add_argument("--report-name", help="the model's name in the report, when it was evaluated under another name")
     a = p.parse_args()
-    write(a.package, a.run, a.report, a.machine, a.notes)
+    write(a.package, a.run, a.report, a.machine, a.notes, a.report_name)
 
 
 if __name__ == "__main__":
