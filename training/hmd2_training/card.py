@@ -28,6 +28,8 @@ def write(package, run, report, machine, notes="", report_name=None):
     vals = [r for r in log if "val_loss" in r]
     cfg = m["training"]["config"]
     mc = cfg["model"]
+    extra = cfg.get("extra_data") or []
+    extra = [extra] if isinstance(extra, str) else extra  # older configs hold one folder as a string
     lines = [f"# {m['name']}", "",
              f"Kind: **{m['kind']}**. Skeleton: {len(m['skeleton']['names'])} joints "
              f"({', '.join(m['skeleton']['names'][:6])}, …). Window T = {m['window']} frames at {m['fps']} Hz. "
@@ -56,8 +58,7 @@ def write(package, run, report, machine, notes="", report_name=None):
               + (f" --mirror {cfg['mirror']:g}" if cfg.get("mirror") else "")
               + (f" --ema {cfg['ema']:g}" if cfg.get("ema") else "")
               + (f" --extra-data {' '.join(extra)} --extra-fraction {cfg['extra_fraction']:g}"
-                 if (extra := [cfg["extra_data"]] if isinstance(cfg.get("extra_data"), str) else cfg.get("extra_data") or [])
-                 and cfg.get("extra_fraction") else "")
+                 if extra and cfg.get("extra_fraction") else "")
               + "` (resumed across sessions from `ckpt.pt`; `--max-minutes` counts the time already spent)  ",
               f"{last.get('step', 0)} steps of batch {cfg['batch']} in {last.get('minutes', 0):.1f} min on {machine}, "
               f"one thread, sharing the machine with other jobs (two trainings and builds on 2 cores). Final train loss {last.get('loss', float('nan')):.4g}"
