@@ -183,7 +183,7 @@ pub(crate) fn run_offline(a: &InferArgs, model: &Path) -> Result<Inferred> {
         offsets: Some(&offsets),
     };
     let output =
-        sample_sequence(&mut engine, &input, &OfflineOptions { latency: a.latency, seed: a.seed }, |done, _| {
+        sample_sequence(&mut engine, &input, &OfflineOptions { latency: a.latency, seed: a.seed, ..Default::default() }, |done, _| {
             bar.set_position(done as u64)
         })?;
     bar.finish_and_clear();

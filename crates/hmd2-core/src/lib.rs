@@ -15,6 +15,7 @@
 //! - 6D rotations are the first two **columns** of the matrix (see [`rotation`]).
 
 pub mod calibration;
+pub mod contact;
 pub mod error;
 pub mod features;
 pub mod golden;

@@ -415,11 +415,15 @@ pub struct OfflineOptions {
     /// Requested latency h (clamped by [`effective_latency`]).
     pub latency: usize,
     pub seed: u64,
+    /// Lift feet below the floor onto it ([`hmd2_core::contact`]), the floor found in the points
+    /// ([`hmd2_core::contact::floor_from_points`]). Only where the PC condition is used: a model
+    /// without it does not see the scene.
+    pub floor_contact: bool,
 }
 
 impl Default for OfflineOptions {
     fn default() -> Self {
-        Self { latency: DEFAULT_OFFLINE_LATENCY, seed: 0 }
+        Self { latency: DEFAULT_OFFLINE_LATENCY, seed: 0, floor_contact: false }
     }
 }
 
@@ -433,6 +437,9 @@ pub struct OfflineOutput {
     pub latency: usize,
     /// Whether the PC condition was used (points given and the package has one).
     pub used_pc: bool,
+    /// The floor found in the points and the feet lifted onto it, with
+    /// [`OfflineOptions::floor_contact`].
+    pub floor: Option<(f32, hmd2_core::contact::ContactStats)>,
     pub timings: Timings,
 }
 
@@ -607,16 +614,30 @@ fn sample_sequence_impl(
         Ok(())
     })?;
     progress(n, n);
-    let motions = rots
+    let mut motions = rots
         .into_iter()
         .zip(roots)
         .map(|(r, t)| Motion::new(skeleton.clone(), offsets.clone(), hmd2_core::ENGINE_FPS, r, t))
         .collect::<std::result::Result<Vec<_>, _>>()?;
+    let floor_z = points.filter(|_| options.floor_contact).and_then(|p| hmd2_core::contact::floor_from_points(p, poses));
+    let floor = match floor_z {
+        Some(z) => {
+            let mut total = hmd2_core::contact::ContactStats::default();
+            for m in &mut motions {
+                let s = hmd2_core::contact::lift_feet_to_floor(m, z)?;
+                total.lifted += s.lifted;
+                total.max_lift_m = total.max_lift_m.max(s.max_lift_m);
+            }
+            Some((z, total))
+        }
+        None => None,
+    };
     let after = engine.timings();
     Ok(OfflineOutput {
         motions,
         latency: ar.latency(),
         used_pc: points.is_some(),
+        floor,
         timings: Timings {
             voxels: after.voxels - before.voxels + pc_times.0,
             pc_encoder: after.pc_encoder - before.pc_encoder + pc_times.1,

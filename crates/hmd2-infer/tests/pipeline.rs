@@ -18,7 +18,7 @@ fn angle(a: glam::Quat, b: glam::Quat) -> f32 {
 fn offline(poses: &[Iso3], points: Option<&[Vec3]>, latency: usize, seed: u64, k: usize) -> Vec<hmd2_core::Motion> {
     let mut e = engine(k);
     let input = OfflineInput { T_world_head: poses, points, image: None, offsets: None };
-    sample_sequence(&mut e, &input, &OfflineOptions { latency, seed }, |_, _| {}).unwrap().motions
+    sample_sequence(&mut e, &input, &OfflineOptions { latency, seed, ..Default::default() }, |_, _| {}).unwrap().motions
 }
 
 #[test]
@@ -43,7 +43,7 @@ fn pc_pipeline_thread_gives_the_same_motion() {
     use hmd2_infer::sampler::sample_sequence_single_thread;
     let (poses, points) = walk(1300, 13);
     let input = OfflineInput { T_world_head: &poses, points: Some(&points), image: None, offsets: None };
-    let o = OfflineOptions { latency: 24, seed: 1 };
+    let o = OfflineOptions { latency: 24, seed: 1, ..Default::default() };
     let a = sample_sequence(&mut engine(1), &input, &o, |_, _| {}).unwrap();
     let b = sample_sequence_single_thread(&mut engine(1), &input, &o, |_, _| {}).unwrap();
     assert!(a.used_pc && b.used_pc);
@@ -409,7 +409,7 @@ fn eta_and_regressor_packages() {
     let run = |eta: f64, steps: usize, seed: u64| {
         let mut e =
             Engine::new(tiny(), &EngineOptions { eta: Some(eta), steps: Some(steps), ..Default::default() }).unwrap();
-        sample_sequence(&mut e, &input, &OfflineOptions { latency: 10, seed }, |_, _| {}).unwrap().motions.remove(0)
+        sample_sequence(&mut e, &input, &OfflineOptions { latency: 10, seed, ..Default::default() }, |_, _| {}).unwrap().motions.remove(0)
     };
     let a = run(0.5, 7, 1);
     assert_eq!(a.local_rotations, run(0.5, 7, 1).local_rotations, "η > 0 is still deterministic per seed");
@@ -417,7 +417,7 @@ fn eta_and_regressor_packages() {
     // A regressor package runs through the same windowing (deterministic, no PC).
     let p = ModelPackage::open(&data("tiny-regressor")).unwrap();
     let mut e = Engine::new(p, &EngineOptions::default()).unwrap();
-    let r = sample_sequence(&mut e, &input, &OfflineOptions { latency: 10, seed: 0 }, |_, _| {}).unwrap();
+    let r = sample_sequence(&mut e, &input, &OfflineOptions { latency: 10, seed: 0, ..Default::default() }, |_, _| {}).unwrap();
     assert_eq!(r.motions[0].frames(), 120);
     assert!(!r.used_pc);
 }
@@ -429,7 +429,7 @@ fn guidance_zero_is_the_unconditional_model_and_temperature_zero_removes_diversi
     let input = OfflineInput { T_world_head: &poses, points: Some(&points), image: None, offsets: None };
     let run = |o: EngineOptions| {
         let mut e = Engine::new(tiny(), &EngineOptions { samples: 2, ..o }).unwrap();
-        let out = sample_sequence(&mut e, &input, &OfflineOptions { latency: 30, seed: 3 }, |_, _| {}).unwrap();
+        let out = sample_sequence(&mut e, &input, &OfflineOptions { latency: 30, seed: 3, ..Default::default() }, |_, _| {}).unwrap();
         (out.motions, e.timings().denoiser_calls)
     };
     let (plain, plain_calls) = run(EngineOptions::default());

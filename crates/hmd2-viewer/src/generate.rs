@@ -63,7 +63,7 @@ pub fn generate(
     let out = sample_sequence(
         &mut engine,
         &input,
-        &OfflineOptions { latency: request.latency, seed: request.seed },
+        &OfflineOptions { latency: request.latency, seed: request.seed, ..Default::default() },
         progress,
     )?;
     Ok(Generated {

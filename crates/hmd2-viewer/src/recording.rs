@@ -112,7 +112,7 @@ impl Recording {
         let floor_z = ground_truth
             .as_ref()
             .and_then(Body::floor_z)
-            .or_else(|| floor_from_points(&filtered_points, &T_world_head))
+            .or_else(|| hmd2_core::contact::floor_from_points(&filtered_points, &T_world_head))
             .unwrap_or_else(|| T_world_head[0].translation.z - 1.6);
         Ok(Self {
             id: Self::new_id(),
@@ -149,24 +149,6 @@ impl Recording {
         let index = self.scene_index.as_ref()?;
         index.voxelize_frame(self.T_world_head.get(f)?).ok()
     }
-}
-
-/// The floor seen in the points: the densest 2 cm height bin among the filtered points more than
-/// 0.8 m below the lowest head position (semi-dense SLAM sees much of the floor).
-#[allow(non_snake_case)]
-pub fn floor_from_points(points: &[Vec3], T_world_head: &[Iso3]) -> Option<f32> {
-    let head_min = T_world_head.iter().map(|t| t.translation.z).fold(f32::INFINITY, f32::min);
-    let below: Vec<f32> = points.iter().map(|p| p.z).filter(|&z| z < head_min - 0.8 && z > head_min - 3.0).collect();
-    if below.len() < 20 {
-        return None;
-    }
-    let lo = below.iter().copied().fold(f32::INFINITY, f32::min);
-    let mut bins = vec![0u32; ((head_min - lo) / 0.02) as usize + 2];
-    for z in &below {
-        bins[((z - lo) / 0.02) as usize] += 1;
-    }
-    let best = (0..bins.len()).max_by_key(|&i| bins[i])?;
-    Some(lo + (best as f32 + 0.5) * 0.02)
 }
 
 /// Loads the bodies of a motion file: `.glb`/`.gltf` (any glTF animation), `.bvh`/`.bvh.gz`

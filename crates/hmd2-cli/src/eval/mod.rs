@@ -62,6 +62,10 @@ pub struct EvalArgs {
     /// Initial-noise scale of the diffusion sampler (default: each package's).
     #[arg(long)]
     temperature: Option<f32>,
+    /// Lift feet below the floor (found in the points) onto it, for models with the PC condition
+    /// (hmd2-infer's `OfflineOptions::floor_contact`).
+    #[arg(long)]
+    floor_contact: bool,
     /// Evaluate only the first N sequences of the split (sorted by name).
     #[arg(long)]
     limit: Option<usize>,
@@ -197,6 +201,7 @@ fn run_model(
     seqs: &[EvalSequence],
     samples: usize,
     latency: usize,
+    floor_contact: bool,
     encoder: &mut Option<features::MotionEncoder>,
     progress: &indicatif::ProgressBar,
 ) -> anyhow::Result<ModelRun> {
@@ -211,6 +216,7 @@ fn run_model(
     let mut feats = vec![Vec::new(); k];
     let mut used_latency = latency;
     let mut frames = 0usize;
+    let mut floor_errors = Vec::new();
     for seq in seqs {
         let gt_names: Vec<String> = seq.gt.skeleton.joints.iter().map(|j| j.name.clone()).collect();
         if gt_names != names {
@@ -222,8 +228,11 @@ fn run_model(
             image: None,
             offsets: Some(&seq.gt.offsets),
         };
-        let out = sample_sequence(&mut engine, &input, &OfflineOptions { latency, seed: 0 }, |_, _| {})?;
+        let out = sample_sequence(&mut engine, &input, &OfflineOptions { latency, seed: 0, floor_contact }, |_, _| {})?;
         used_latency = out.latency;
+        if let Some((z, _)) = out.floor {
+            floor_errors.push(100.0 * (z - seq.floor_z).abs());
+        }
         frames += seq.T_world_head.len();
         for (s, m) in out.motions.iter().enumerate() {
             stats[s].push(sequence_stats(seq, &m.global_positions())?);
@@ -243,6 +252,9 @@ fn run_model(
             steps: engine.steps(),
             guidance: engine.guidance(),
             temperature: engine.temperature(),
+            floor_contact: floor_contact && engine.pc_dim() > 0,
+            floor_estimate_error_cm: (!floor_errors.is_empty())
+                .then(|| floor_errors.iter().sum::<f32>() / floor_errors.len() as f32),
         },
         stats,
         features: feats,
@@ -332,16 +344,18 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
     let mut runs = Vec::new();
     for m in &args.models {
         let bar = indicatif::ProgressBar::new(seqs.len() as u64).with_message(m.display().to_string());
-        let r = run_model(m, &base, &seqs, args.samples, args.latency, &mut encoder, &bar)?;
+        let r = run_model(m, &base, &seqs, args.samples, args.latency, args.floor_contact, &mut encoder, &bar)?;
         bar.finish_and_clear();
         println!(
-            "{}: {} samples, h = {}, S = {}, w = {}, τ = {}, {:.1} s",
+            "{}: {} samples, h = {}, S = {}, w = {}, τ = {}, floor contact {} (floor error {:?} cm), {:.1} s",
             r.name,
             r.settings.samples,
             r.settings.latency,
             r.settings.steps,
             r.settings.guidance,
             r.settings.temperature,
+            r.settings.floor_contact,
+            r.settings.floor_estimate_error_cm,
             r.seconds
         );
         runs.push(r);
@@ -360,7 +374,7 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
             let mut lat = Vec::new();
             for h in [5usize, 10, 30, 60, 120, 180] {
                 let bar = indicatif::ProgressBar::new(sub.len() as u64).with_message(format!("h = {h}"));
-                let r = run_model(m, &base, sub, args.sweep_samples, h, &mut encoder, &bar)?;
+                let r = run_model(m, &base, sub, args.sweep_samples, h, args.floor_contact, &mut encoder, &bar)?;
                 bar.finish_and_clear();
                 lat.push(report::sweep_point("latency", h, &r, &gt_features, dim));
             }
@@ -373,6 +387,7 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
                     sub,
                     args.sweep_samples,
                     args.latency,
+                    args.floor_contact,
                     &mut encoder,
                     &bar,
                 )?;

@@ -46,6 +46,10 @@ pub struct RunSettings {
     pub guidance: f32,
     /// Initial-noise scale of the sampler (1: the model's distribution).
     pub temperature: f32,
+    /// Feet below the floor found in the points were lifted onto it (`--floor-contact`).
+    pub floor_contact: bool,
+    /// With floor contact: the mean |floor from the points − the ground truth's floor| (cm).
+    pub floor_estimate_error_cm: Option<f32>,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -288,9 +292,10 @@ pub fn write(dir: &Path, r: &Report) -> anyhow::Result<()> {
         let cells: Vec<String> = cols.iter().map(|k| cell(&m.overall, k)).collect();
         writeln!(
             md,
-            "| {} ({}) | {} | {} | {} | {} | {} | {} |",
+            "| {} ({}{}) | {} | {} | {} | {} | {} | {} |",
             m.name,
             m.settings.kind,
+            if m.settings.floor_contact { ", floor contact" } else { "" },
             m.settings.samples,
             m.settings.latency,
             m.settings.steps,
