@@ -100,7 +100,7 @@ pub fn lift_feet_to_floor(motion: &mut Motion, floor_z: f32) -> Result<ContactSt
             let low = leg.toes.iter().map(|&t| globals[t].translation.z).fold(globals[leg.ankle].translation.z, f32::min);
             let lift = floor_z - low;
             if lift > 0.0 && lift.is_finite() {
-                lift_leg(&motion.skeleton, leg, rotations, &globals, lift);
+                lift_leg(&motion.skeleton, leg, rotations, &globals, floor_z);
                 stats.lifted += 1;
                 stats.max_lift_m = stats.max_lift_m.max(lift);
             }
@@ -109,9 +109,36 @@ pub fn lift_feet_to_floor(motion: &mut Motion, floor_z: f32) -> Result<ContactSt
     Ok(stats)
 }
 
-/// Two-bone IK: moves the ankle up by `lift` with the hip fixed; rewrites the leg's local
-/// rotations in `rotations` from the frame's FK `globals` (not updated).
-fn lift_leg(skeleton: &Skeleton, leg: &Leg, rotations: &mut [Quat], globals: &[Iso3], lift: f32) {
+/// Lifts one leg's lowest point onto `floor_z`, moving as little as possible: a toe below the
+/// floor with the ankle above it is raised by turning the foot about the ankle (dorsiflexion);
+/// an ankle below the floor is raised by two-bone IK (hip fixed, the foot's orientation kept),
+/// because bending a nearly straight knee to shorten the leg by 1 cm moves the knee ~4 cm.
+/// Rewrites the leg's local rotations in `rotations` from the frame's FK `globals` (not updated).
+fn lift_leg(skeleton: &Skeleton, leg: &Leg, rotations: &mut [Quat], globals: &[Iso3], floor_z: f32) {
+    let (k, a) = (globals[leg.knee], globals[leg.ankle]);
+    if a.translation.z >= floor_z {
+        let Some(&toe) = leg.toes.iter().min_by(|&&x, &&y| globals[x].translation.z.total_cmp(&globals[y].translation.z))
+        else {
+            return;
+        };
+        let v = globals[toe].translation - a.translation;
+        let (len, axis) = (v.length(), v.cross(Vec3::Z));
+        if len < 1e-4 || axis.length() < 1e-6 * len {
+            return;
+        }
+        let elevation = |z: f32| (z / len).clamp(-1.0, 1.0).asin();
+        let turn = elevation(floor_z - a.translation.z) - elevation(v.z);
+        let foot = (Quat::from_axis_angle(axis.normalize(), turn) * a.rotation).normalize();
+        rotations[leg.ankle] = (k.rotation.inverse() * foot).normalize();
+        return;
+    }
+    let low = leg.toes.iter().map(|&t| globals[t].translation.z).fold(a.translation.z, f32::min);
+    raise_ankle(skeleton, leg, rotations, globals, floor_z - low);
+}
+
+/// Two-bone IK: moves the ankle up by `lift` with the hip fixed and the foot's global
+/// orientation kept.
+fn raise_ankle(skeleton: &Skeleton, leg: &Leg, rotations: &mut [Quat], globals: &[Iso3], lift: f32) {
     let (h, k, a) = (globals[leg.hip], globals[leg.knee], globals[leg.ankle]);
     let (thigh, shin) = (k.translation - h.translation, a.translation - k.translation);
     let (l1, l2) = (thigh.length(), shin.length());
@@ -190,7 +217,7 @@ mod tests {
         for bend in [0.0f32, 0.3] {
             let mut m = leg_motion(bend, 1.0);
             let before = m.global_transforms();
-            let floor = before[3].translation.z + 0.04; // the foot is 4 cm below the floor
+            let floor = before[3].translation.z + 0.04; // the ankle is 4 cm below the floor
             let stats = lift_feet_to_floor(&mut m, floor).unwrap();
             assert_eq!(stats.lifted, 1);
             assert!((stats.max_lift_m - 0.04).abs() < 1e-5);
@@ -206,6 +233,22 @@ mod tests {
             assert!(((after[3].translation - after[2].translation).length() - 0.5).abs() < 1e-5);
             // The knee bends forward (+X), as a knee does.
             assert!(after[2].translation.x > before[2].translation.x);
+        }
+    }
+
+    #[test]
+    fn a_toe_below_the_floor_is_lifted_by_turning_the_foot_only() {
+        let mut m = leg_motion(0.3, 1.0);
+        // Point the toe 30° down: it is 5 cm below the ankle.
+        m.local_rotations[3] = m.local_rotations[3] * Quat::from_rotation_y(0.5236);
+        let before = m.global_transforms();
+        let floor = before[4].translation.z + 0.02; // the toe is 2 cm below the floor, the ankle above it
+        assert!(before[3].translation.z > floor);
+        assert_eq!(lift_feet_to_floor(&mut m, floor).unwrap().lifted, 1);
+        let after = m.global_transforms();
+        assert!((after[4].translation.z - floor).abs() < 1e-4);
+        for i in 0..4 {
+            assert!((after[i].translation - before[i].translation).length() < 1e-6, "joint {i} moved");
         }
     }
 
