@@ -271,7 +271,12 @@ pub fn run(a: &BenchArgs) -> Result<()> {
     let mut engine = Engine::new(package.clone(), &opts)?;
     let input = OfflineInput { T_world_head: &poses[..off_frames], points: Some(&points), image: None, offsets: None };
     let t0 = Instant::now();
-    let r = sample_sequence(&mut engine, &input, &OfflineOptions { latency: a.offline_latency, seed: 0, ..Default::default() }, |_, _| {})?;
+    let r = sample_sequence(
+        &mut engine,
+        &input,
+        &OfflineOptions { latency: a.offline_latency, seed: 0, ..Default::default() },
+        |_, _| {},
+    )?;
     let off_wall = t0.elapsed().as_secs_f64();
     let off_fps = off_frames as f64 / off_wall;
     let ot = r.timings;

@@ -63,6 +63,7 @@ pub fn run(a: &DemoArgs) -> Result<()> {
         image_fps: None,
         calibration: None,
         no_pc: false,
+        floor_contact: false,
         out: a.out.join("demo.glb"),
         quiet: false,
     };

@@ -55,6 +55,11 @@ pub struct InferArgs {
     /// Ignore the scene points (use the learned null PC feature).
     #[arg(long)]
     pub no_pc: bool,
+    /// Lift feet below the floor found in the points onto it (two-bone IK; hmd2-core `contact`).
+    /// Off by default: it removes floor penetration but did not lower the validation error
+    /// (docs/results/floor-contact/).
+    #[arg(long)]
+    pub floor_contact: bool,
     /// Output file: .glb, .bvh or .npz.
     #[arg(long)]
     pub out: PathBuf,
@@ -182,10 +187,12 @@ pub(crate) fn run_offline(a: &InferArgs, model: &Path) -> Result<Inferred> {
         image: image.as_ref().map(|(v, d)| (v.as_slice(), *d)),
         offsets: Some(&offsets),
     };
-    let output =
-        sample_sequence(&mut engine, &input, &OfflineOptions { latency: a.latency, seed: a.seed, ..Default::default() }, |done, _| {
-            bar.set_position(done as u64)
-        })?;
+    let output = sample_sequence(
+        &mut engine,
+        &input,
+        &OfflineOptions { latency: a.latency, seed: a.seed, floor_contact: a.floor_contact },
+        |done, _| bar.set_position(done as u64),
+    )?;
     bar.finish_and_clear();
     Ok(Inferred {
         output,
@@ -294,6 +301,9 @@ pub(crate) fn summary_json(a: &InferArgs, r: &Inferred, model: &Path, untrained:
         "denoiser_graph": r.graph,
         "scene_points": r.points,
         "used_pc": r.output.used_pc,
+        "floor_contact": r.output.floor.map(|(z, s)| serde_json::json!({
+            "floor_z": z, "lifted_leg_frames": s.lifted, "max_lift_m": s.max_lift_m
+        })),
         "windows": t.windows,
         "wall_s": r.wall_s,
         "seconds": {

@@ -69,7 +69,11 @@ pub fn legs(skeleton: &Skeleton) -> Result<Vec<Leg>> {
         out.push(Leg { hip, knee, ankle, toes });
     }
     if out.is_empty() {
-        return Err(Error::invalid("floor contact", ErrorKind::Empty, format!("skeleton `{}` names no feet", skeleton.name)));
+        return Err(Error::invalid(
+            "floor contact",
+            ErrorKind::Empty,
+            format!("skeleton `{}` names no feet", skeleton.name),
+        ));
     }
     Ok(out)
 }
@@ -95,9 +99,16 @@ pub fn lift_feet_to_floor(motion: &mut Motion, floor_z: f32) -> Result<ContactSt
     let mut stats = ContactStats::default();
     for f in 0..motion.frames() {
         let rotations = &mut motion.local_rotations[f * j..(f + 1) * j];
-        forward_kinematics_into(&motion.skeleton, &motion.offsets, rotations, motion.root_translations[f], &mut globals)?;
+        forward_kinematics_into(
+            &motion.skeleton,
+            &motion.offsets,
+            rotations,
+            motion.root_translations[f],
+            &mut globals,
+        )?;
         for leg in &legs {
-            let low = leg.toes.iter().map(|&t| globals[t].translation.z).fold(globals[leg.ankle].translation.z, f32::min);
+            let low =
+                leg.toes.iter().map(|&t| globals[t].translation.z).fold(globals[leg.ankle].translation.z, f32::min);
             let lift = floor_z - low;
             if lift > 0.0 && lift.is_finite() {
                 lift_leg(&motion.skeleton, leg, rotations, &globals, floor_z);
@@ -117,7 +128,8 @@ pub fn lift_feet_to_floor(motion: &mut Motion, floor_z: f32) -> Result<ContactSt
 fn lift_leg(skeleton: &Skeleton, leg: &Leg, rotations: &mut [Quat], globals: &[Iso3], floor_z: f32) {
     let (k, a) = (globals[leg.knee], globals[leg.ankle]);
     if a.translation.z >= floor_z {
-        let Some(&toe) = leg.toes.iter().min_by(|&&x, &&y| globals[x].translation.z.total_cmp(&globals[y].translation.z))
+        let Some(&toe) =
+            leg.toes.iter().min_by(|&&x, &&y| globals[x].translation.z.total_cmp(&globals[y].translation.z))
         else {
             return;
         };
@@ -264,7 +276,8 @@ mod tests {
     #[test]
     fn the_floor_is_the_densest_layer_well_below_the_head() {
         let heads = [Iso3::from_translation(Vec3::new(0.0, 0.0, 1.6))];
-        let mut pts: Vec<Vec3> = (0..200).map(|i| Vec3::new(i as f32 * 0.01, 0.0, 0.013 + (i % 3) as f32 * 0.002)).collect();
+        let mut pts: Vec<Vec3> =
+            (0..200).map(|i| Vec3::new(i as f32 * 0.01, 0.0, 0.013 + (i % 3) as f32 * 0.002)).collect();
         // A table top (fewer points) and a ceiling-height shelf above the band are not the floor.
         pts.extend((0..100).map(|i| Vec3::new(i as f32 * 0.01, 1.0, 0.75)));
         pts.extend((0..300).map(|i| Vec3::new(i as f32 * 0.01, 2.0, 1.2)));

@@ -619,7 +619,8 @@ fn sample_sequence_impl(
         .zip(roots)
         .map(|(r, t)| Motion::new(skeleton.clone(), offsets.clone(), hmd2_core::ENGINE_FPS, r, t))
         .collect::<std::result::Result<Vec<_>, _>>()?;
-    let floor_z = points.filter(|_| options.floor_contact).and_then(|p| hmd2_core::contact::floor_from_points(p, poses));
+    let floor_z =
+        points.filter(|_| options.floor_contact).and_then(|p| hmd2_core::contact::floor_from_points(p, poses));
     let floor = match floor_z {
         Some(z) => {
             let mut total = hmd2_core::contact::ContactStats::default();

@@ -409,7 +409,10 @@ fn eta_and_regressor_packages() {
     let run = |eta: f64, steps: usize, seed: u64| {
         let mut e =
             Engine::new(tiny(), &EngineOptions { eta: Some(eta), steps: Some(steps), ..Default::default() }).unwrap();
-        sample_sequence(&mut e, &input, &OfflineOptions { latency: 10, seed, ..Default::default() }, |_, _| {}).unwrap().motions.remove(0)
+        sample_sequence(&mut e, &input, &OfflineOptions { latency: 10, seed, ..Default::default() }, |_, _| {})
+            .unwrap()
+            .motions
+            .remove(0)
     };
     let a = run(0.5, 7, 1);
     assert_eq!(a.local_rotations, run(0.5, 7, 1).local_rotations, "η > 0 is still deterministic per seed");
@@ -417,7 +420,8 @@ fn eta_and_regressor_packages() {
     // A regressor package runs through the same windowing (deterministic, no PC).
     let p = ModelPackage::open(&data("tiny-regressor")).unwrap();
     let mut e = Engine::new(p, &EngineOptions::default()).unwrap();
-    let r = sample_sequence(&mut e, &input, &OfflineOptions { latency: 10, seed: 0, ..Default::default() }, |_, _| {}).unwrap();
+    let r = sample_sequence(&mut e, &input, &OfflineOptions { latency: 10, seed: 0, ..Default::default() }, |_, _| {})
+        .unwrap();
     assert_eq!(r.motions[0].frames(), 120);
     assert!(!r.used_pc);
 }
@@ -429,7 +433,9 @@ fn guidance_zero_is_the_unconditional_model_and_temperature_zero_removes_diversi
     let input = OfflineInput { T_world_head: &poses, points: Some(&points), image: None, offsets: None };
     let run = |o: EngineOptions| {
         let mut e = Engine::new(tiny(), &EngineOptions { samples: 2, ..o }).unwrap();
-        let out = sample_sequence(&mut e, &input, &OfflineOptions { latency: 30, seed: 3, ..Default::default() }, |_, _| {}).unwrap();
+        let out =
+            sample_sequence(&mut e, &input, &OfflineOptions { latency: 30, seed: 3, ..Default::default() }, |_, _| {})
+                .unwrap();
         (out.motions, e.timings().denoiser_calls)
     };
     let (plain, plain_calls) = run(EngineOptions::default());
