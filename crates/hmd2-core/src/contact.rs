@@ -252,7 +252,7 @@ mod tests {
     fn a_toe_below_the_floor_is_lifted_by_turning_the_foot_only() {
         let mut m = leg_motion(0.3, 1.0);
         // Point the toe 30° down: it is 5 cm below the ankle.
-        m.local_rotations[3] = m.local_rotations[3] * Quat::from_rotation_y(0.5236);
+        m.local_rotations[3] *= Quat::from_rotation_y(std::f32::consts::FRAC_PI_6);
         let before = m.global_transforms();
         let floor = before[4].translation.z + 0.02; // the toe is 2 cm below the floor, the ankle above it
         assert!(before[3].translation.z > floor);
