@@ -252,7 +252,8 @@ fn run_model(
             steps: engine.steps(),
             guidance: engine.guidance(),
             temperature: engine.temperature(),
-            floor_contact: floor_contact && engine.pc_dim() > 0,
+            // Applied where the sampler applied it (models with the PC condition, a floor found).
+            floor_contact: !floor_errors.is_empty(),
             floor_estimate_error_cm: (!floor_errors.is_empty())
                 .then(|| floor_errors.iter().sum::<f32>() / floor_errors.len() as f32),
         },
@@ -347,15 +348,16 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
         let r = run_model(m, &base, &seqs, args.samples, args.latency, args.floor_contact, &mut encoder, &bar)?;
         bar.finish_and_clear();
         println!(
-            "{}: {} samples, h = {}, S = {}, w = {}, τ = {}, floor contact {} (floor error {:?} cm), {:.1} s",
+            "{}: {} samples, h = {}, S = {}, w = {}, τ = {}{}, {:.1} s",
             r.name,
             r.settings.samples,
             r.settings.latency,
             r.settings.steps,
             r.settings.guidance,
             r.settings.temperature,
-            r.settings.floor_contact,
-            r.settings.floor_estimate_error_cm,
+            r.settings
+                .floor_estimate_error_cm
+                .map_or(String::new(), |e| format!(", floor contact (floor {e:.2} cm off)")),
             r.seconds
         );
         runs.push(r);
