@@ -20,6 +20,16 @@ def fmt(v):
     return f"{v['mean']:.3g} ± {v['std']:.2g}" if v.get("std", 0) > 1e-5 * abs(v["mean"]) else f"{v['mean']:.3g}"
 
 
+def split_text(manifest):
+    """Which styles validation and test hold out, from the manifest (export.py records the split's
+    ``split.json``); packages exported before it was recorded trained on v1."""
+    sp = manifest["training"].get("split") or {
+        "version": "v1", "val_styles": ["youthful", "childish", "happy"], "test_styles": ["elderly", "old", "tired"]}
+    short = lambda styles: ", ".join(x.split("_", 1)[-1] for x in styles)
+    return (f"{sp['version']}: validation and test hold out whole styles (val: {short(sp['val_styles'])}; "
+            f"test: {short(sp['test_styles'])})")
+
+
 def write(package, run, report, machine, notes="", report_name=None):
     package, run = pathlib.Path(package), pathlib.Path(run)
     m = json.loads((package / "manifest.json").read_text())
@@ -43,11 +53,10 @@ def write(package, run, report, machine, notes="", report_name=None):
                      "possible)." if m["conditions"]["pc"] else " No PC condition (the paper's ablation)."), ""]
     lines += ["## Data", "",
               "Training split of `hmd2 dataset` on the Bandai-Namco Research Motion Datasets 1 and 2 (real mocap, "
-              "synthetic Aria-style head trajectories and SLAM points; see docs/dataset.md). Validation and test "
-              "hold out whole styles (val: youthful, childish, happy; test: elderly, old, tired). "
+              f"synthetic Aria-style head trajectories and SLAM points; see docs/dataset.md), split {split_text(m)}. "
               "License: the data is CC BY-NC 4.0, so this model is for non-commercial use.", "",
               "## Training", "",
-              f"`python -m hmd2_training.train --kind {cfg['kind']} --data ../data/bandai/tensors --out {run} "
+              f"`python -m hmd2_training.train --kind {cfg['kind']} --data {cfg.get('data', '../data/bandai/tensors')} --out {run} "
               f"--width {mc['width']} --layers {mc['layers']} --heads {mc['heads']} --lr {cfg['lr']} "
               f"--max-minutes {cfg['max_minutes']:g}"
               + (f" --decay-from-minutes {cfg['decay_from_minutes']:g}" if cfg.get("decay_from_minutes", -1) >= 0 else "")

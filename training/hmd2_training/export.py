@@ -102,6 +102,16 @@ def int8_relative_rms(path, feeds, reference):
     return float(np.sqrt(np.mean((y - reference) ** 2)) / max(np.sqrt(np.mean(reference ** 2)), 1e-12))
 
 
+def training_split(data):
+    """The held-out styles of the split the run trained on (``split.json`` beside its tensors), so
+    the model card names them; ``{}`` when the dataset is not at hand."""
+    path = pathlib.Path(data).parent / "split.json"
+    if not path.is_file():
+        return {}
+    s = json.loads(path.read_text())
+    return {"split": {"version": s.get("version", "v1"), "val_styles": s["val_styles"], "test_styles": s["test_styles"]}}
+
+
 def export(run, out, pc_ae_run=None, skeleton_json=None, name=None, seed=0, steps=None, guidance=1.0, temperature=1.0):
     run, out = pathlib.Path(run), pathlib.Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -220,7 +230,7 @@ def export(run, out, pc_ae_run=None, skeleton_json=None, name=None, seed=0, step
             "timesteps": "round(linspace(N-1, 0, S))",
             "alphas_cumprod": D.cosine_alphas_cumprod(cfg.diffusion.train_steps, cfg.diffusion.cosine_s).tolist()},
         "golden": {"files": golden, "tolerance": 1e-4, "ddim": {"steps": cfg.diffusion.sample_steps, "eta": 0.0}},
-        "training": {"config": cfg.to_dict()},
+        "training": {"config": cfg.to_dict(), **training_split(cfg.data)},
     }
     if torch_files:
         manifest["torch"] = {**torch_files, "config": "training.config.model"}
