@@ -9,7 +9,8 @@ with the whole table in ``<run>/selection.json``. The test split is never looked
 ``--limit`` takes the first N validation sequences by name (all of dataset-1 for small N): select on
 the whole split (``--limit 1000``). ``--from-step`` keeps one training phase's snapshots and
 ``--extra name=path`` adds other weights (e.g. the previous selection) to the same comparison.
-``--also-sequences DIR`` adds another build's validation split (e.g. the stooped build of
+``--style S`` scores only the validation sequences of one style label (e.g. a held-out style that
+resembles the test's; ``hmd2 eval --style``). ``--also-sequences DIR`` adds another build's validation split (e.g. the stooped build of
 ``hmd2 dataset --stoop-max-deg``); the criterion is then the mean MPJPE over all the sets.
 """
 import argparse
@@ -39,7 +40,7 @@ def candidates(snapshots, every: int, averages):
 
 
 def select(run, pc_ae, sequences, limit, every, averages, steps, samples, hmd2, from_step=0, extra=(), temperature=1.0,
-           also=()):
+           also=(), style=None):
     run = pathlib.Path(run)
     snapshots = sorted((p for p in (run / "snapshots").glob("*.pt") if int(p.stem) > from_step), key=lambda p: int(p.stem))
     if not snapshots:
@@ -64,6 +65,7 @@ def select(run, pc_ae, sequences, limit, every, averages, steps, samples, hmd2, 
         for i, seqs in enumerate([sequences, *also]):
             subprocess.run([hmd2, "eval", "--sequences", str(seqs), "--subset", "val", "--limit", str(limit),
                             "--samples", str(samples), "--motion-encoder", str(ROOT / "models" / "motion-encoder"),
+                            *(["--style", style] if style else []),
                             "--report", str(tmp / f"report{i}"), *models], check=True)
             report = json.loads((tmp / f"report{i}" / "report.json").read_text())
             per_set[str(seqs)] = {m["name"]: {k: m["overall"][k]["mean"] for k in ("mpjpe_cm", "lower_pe_cm", "hand_pe_cm", "fid")}
@@ -72,8 +74,9 @@ def select(run, pc_ae, sequences, limit, every, averages, steps, samples, hmd2, 
     rows = {n: {k: sum(s[n][k] for s in sets) / len(sets) for k in sets[0][n]} for n in sets[0]}
     best = min(rows, key=lambda n: rows[n]["mpjpe_cm"])
     torch.save(average(cands[best]), run / "model.pt")
-    result = {"criterion": "validation MPJPE" + (f", mean over {len(sets)} builds" if len(sets) > 1 else ""),
-              "subset": "val", "limit": limit, "samples": samples, "steps": steps,
+    result = {"criterion": "validation MPJPE" + (f" of the style {style}" if style else "")
+              + (f", mean over {len(sets)} builds" if len(sets) > 1 else ""),
+              "subset": "val", "style": style, "limit": limit, "samples": samples, "steps": steps,
               "temperature": temperature,
               "from_step": from_step,
               "chosen": best, "snapshots": [p.name for p in cands[best]], "candidates": rows}
@@ -104,9 +107,10 @@ def main():
                    help="more candidate weights, e.g. the previously selected model.pt")
     p.add_argument("--also-sequences", nargs="*", default=[], metavar="DIR",
                    help="more builds whose validation split joins the criterion (mean MPJPE over the builds)")
+    p.add_argument("--style", help="score only the validation sequences of this style label")
     a = p.parse_args()
     select(a.run, a.pc_ae, a.sequences, a.limit, a.every, a.average, a.steps, a.samples, a.hmd2, a.from_step, a.extra,
-           a.temperature, a.also_sequences)
+           a.temperature, a.also_sequences, a.style)
 
 
 if __name__ == "__main__":

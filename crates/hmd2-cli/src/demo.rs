@@ -57,6 +57,7 @@ pub fn run(a: &DemoArgs) -> Result<()> {
         guidance: None,
         temperature: None,
         samples: 1,
+        mean_of_samples: false,
         seed: 0,
         precision: "auto".into(),
         image_embeddings: None,

@@ -38,6 +38,10 @@ pub struct InferArgs {
     /// Number of samples K (diversity); sample k>0 of FILE.glb goes to FILE_sample<k>.glb.
     #[arg(long, default_value_t = 1)]
     pub samples: usize,
+    /// Write one body, the mean of the K samples (their 6D rotations averaged per frame), instead
+    /// of K. At τ = 0 the K samples are equal; the mean matters only when sampling (τ > 0).
+    #[arg(long)]
+    pub mean_of_samples: bool,
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// Denoiser precision: auto (the package's default), fp32 or int8.
@@ -161,6 +165,7 @@ pub(crate) fn run_offline(a: &InferArgs, model: &Path) -> Result<Inferred> {
         steps: a.steps,
         eta: a.eta,
         samples: a.samples,
+        mean_of_samples: a.mean_of_samples,
         use_pc: !a.no_pc,
         guidance: a.guidance,
         temperature: a.temperature,
@@ -293,6 +298,7 @@ pub(crate) fn summary_json(a: &InferArgs, r: &Inferred, model: &Path, untrained:
         "duration_s": r.frames.saturating_sub(1) as f64 / hmd2_core::ENGINE_FPS,
         "fps": hmd2_core::ENGINE_FPS,
         "samples": a.samples,
+        "mean_of_samples": a.mean_of_samples,
         "seed": a.seed,
         "latency_requested": a.latency,
         "latency": r.output.latency,

@@ -157,4 +157,32 @@ fn dataset_sequences_are_consistent() {
     for style in styles.keys() {
         assert!(md.contains(&format!("| {style} | ")), "no row for style {style}");
     }
+
+    // `--style` keeps the sequences of one style (an unknown one is refused), and
+    // `--mean-of-samples` scores one body, the mean of the K samples.
+    let eval = |extra: &[&str], rep: &Path| {
+        Command::new(env!("CARGO_BIN_EXE_hmd2"))
+            .args(["eval", "--samples", "2", "--latency", "30", "--motion-encoder", "absent", "--sequences"])
+            .arg(&out)
+            .arg("--model")
+            .arg(&pkg)
+            .arg("--report")
+            .arg(rep)
+            .args(extra)
+            .output()
+            .unwrap()
+    };
+    let style = styles.keys().next().unwrap().clone();
+    let rep2 = tmp.path().join("report-mean");
+    let o = eval(&["--style", &style, "--mean-of-samples"], &rep2);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let r2: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(rep2.join("report.json")).unwrap()).unwrap();
+    let m2 = &r2["models"][0];
+    assert_eq!((m2["samples"].as_u64(), m2["mean_of_samples"].as_bool()), (Some(2), Some(true)));
+    assert_eq!(m2["overall"]["mpjpe_cm"]["std"].as_f64(), Some(0.0), "one body: no spread over samples");
+    assert_eq!(m2["per_sequence"].as_array().unwrap().len(), 1);
+    let o = eval(&["--style", "no-such-style"], &tmp.path().join("report-none"));
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("no-such-style"));
 }

@@ -30,6 +30,10 @@ pub struct EngineOptions {
     pub eta: Option<f64>,
     /// Samples K drawn together (one batch of K rows per denoiser call).
     pub samples: usize,
+    /// Emit one body per frame, the mean of the K samples (their 6D rotations averaged before
+    /// decoding: an estimate of the posterior mean), instead of K bodies. Each sample still
+    /// inpaints from its own previous window, so the K chains are those of `false`.
+    pub mean_of_samples: bool,
     /// Use the PC condition when the package has one (false: always the null feature).
     pub use_pc: bool,
     /// Classifier-free guidance weight w on the PC condition (`None`: the manifest's
@@ -49,6 +53,7 @@ impl Default for EngineOptions {
             steps: None,
             eta: None,
             samples: 1,
+            mean_of_samples: false,
             use_pc: true,
             guidance: None,
             temperature: None,
@@ -97,6 +102,7 @@ pub struct Engine {
     model: Model,
     pc_encoder: Option<PcEncoderSession>,
     samples: usize,
+    mean_of_samples: bool,
     steps: usize,
     use_pc: bool,
     guidance: f32,
@@ -156,6 +162,7 @@ impl Engine {
             model,
             pc_encoder,
             samples: options.samples,
+            mean_of_samples: options.mean_of_samples,
             steps,
             use_pc: options.use_pc,
             guidance,
@@ -181,6 +188,20 @@ impl Engine {
     /// Samples K per window.
     pub fn samples(&self) -> usize {
         self.samples
+    }
+
+    /// Whether the K samples are emitted as their mean (one body per frame).
+    pub fn mean_of_samples(&self) -> bool {
+        self.mean_of_samples
+    }
+
+    /// Bodies emitted per frame: 1 with [`EngineOptions::mean_of_samples`], else K.
+    pub fn outputs(&self) -> usize {
+        if self.mean_of_samples {
+            1
+        } else {
+            self.samples
+        }
     }
 
     /// DDIM steps S (1 for a regressor).

@@ -26,6 +26,8 @@
 //!   was voxelised, else the learned null PC feature is used; likewise the image condition.
 //! - **Samples.** K samples run as one batch; sample k draws its noise from ChaCha8 stream k of
 //!   the seed, so a run is deterministic for a given seed and sample k does not depend on K.
+//!   With [`crate::EngineOptions::mean_of_samples`] each frame is emitted once, decoded from the
+//!   mean of the K samples' 6D rows (the K chains themselves are unchanged).
 //!
 //! ## Output
 //! Per frame: local rotations (root in the world: `R_root_world = Rz(yaw_w) · R_root_canon`), FK
@@ -82,6 +84,8 @@ pub(crate) struct Autoregressor {
     p: usize,
     d: usize,
     k: usize,
+    /// Emit the mean of the K samples (one body) instead of each.
+    mean: bool,
     base: usize,
     poses: Vec<Iso3>,
     pc: Vec<f32>,
@@ -102,6 +106,7 @@ pub(crate) struct Autoregressor {
     win_image: Vec<f32>,
     known: Vec<f32>,
     out: Vec<f32>,
+    mean_row: Vec<f32>,
     locals: Vec<Quat>,
     globals: Vec<Iso3>,
 }
@@ -125,6 +130,7 @@ impl Autoregressor {
             p: engine.pc_dim(),
             d: engine.image_dim(),
             k,
+            mean: engine.mean_of_samples(),
             base: 0,
             poses: Vec::with_capacity(t + h + 1),
             pc: Vec::new(),
@@ -145,6 +151,7 @@ impl Autoregressor {
             win_image: Vec::new(),
             known: vec![0.0; k * t * f],
             out: vec![0.0; k * t * f],
+            mean_row: vec![0.0; f],
             locals: Vec::new(),
             globals: Vec::new(),
         })
@@ -365,6 +372,26 @@ impl Autoregressor {
         for idx in emit_from..emit_to {
             let rel = idx - start;
             let head_pose = self.win_poses[rel.min(n_real - 1)];
+            if self.mean {
+                self.mean_row.fill(0.0);
+                for s in 0..self.k {
+                    let row = &self.out[s * t * f + rel * f..s * t * f + (rel + 1) * f];
+                    self.mean_row.iter_mut().zip(row).for_each(|(m, &v)| *m += v);
+                }
+                let scale = 1.0 / self.k as f32;
+                self.mean_row.iter_mut().for_each(|m| *m *= scale);
+                decode_frame(
+                    skeleton,
+                    offsets,
+                    &self.mean_row,
+                    frame.yaw,
+                    &head_pose,
+                    &mut self.locals,
+                    &mut self.globals,
+                )?;
+                emit(idx, 0, &self.locals, &self.globals, &head_pose);
+                continue;
+            }
             for s in 0..self.k {
                 let row = &self.out[s * t * f + rel * f..s * t * f + (rel + 1) * f];
                 decode_frame(skeleton, offsets, row, frame.yaw, &head_pose, &mut self.locals, &mut self.globals)?;
@@ -430,7 +457,7 @@ impl Default for OfflineOptions {
 /// Result of [`sample_sequence`].
 #[derive(Debug, Clone)]
 pub struct OfflineOutput {
-    /// One motion per sample: the package skeleton with the subject's offsets, 60 Hz, root
+    /// One motion per sample (one in all with `mean_of_samples`): the package skeleton with the subject's offsets, 60 Hz, root
     /// translation and rotations from the stitched body.
     pub motions: Vec<Motion>,
     /// The latency used.
@@ -528,7 +555,7 @@ fn sample_sequence_impl(
     let before = engine.timings();
     let points = input.points.filter(|p| !p.is_empty() && engine.pc_dim() > 0);
     let mut ar = Autoregressor::new(engine, options.latency, options.seed)?;
-    let k = engine.samples();
+    let k = engine.outputs();
     let mut rots = vec![vec![Quat::IDENTITY; n * j]; k];
     let mut roots = vec![vec![Vec3::ZERO; n]; k];
     let root_offset = offsets[0];

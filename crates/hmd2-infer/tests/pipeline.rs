@@ -63,6 +63,65 @@ fn samples_are_diverse_and_independent_of_k() {
     }
 }
 
+/// The mean of K samples (`mean_of_samples`) as one body, at a given initial-noise scale τ.
+fn offline_mean(poses: &[Iso3], points: Option<&[Vec3]>, k: usize, temperature: f32) -> Vec<hmd2_core::Motion> {
+    let options = hmd2_infer::EngineOptions {
+        samples: k,
+        mean_of_samples: true,
+        temperature: Some(temperature),
+        ..Default::default()
+    };
+    let mut e = hmd2_infer::Engine::new(tiny(), &options).unwrap();
+    assert_eq!(e.outputs(), 1);
+    let input = OfflineInput { T_world_head: poses, points, image: None, offsets: None };
+    sample_sequence(&mut e, &input, &OfflineOptions { latency: 10, seed: 3, ..Default::default() }, |_, _| {})
+        .unwrap()
+        .motions
+}
+
+#[test]
+fn mean_of_samples_is_one_stitched_body_between_the_samples() {
+    let (poses, points) = walk(100, 2);
+    let mean = offline_mean(&poses, Some(&points), 3, 1.0);
+    assert_eq!(mean.len(), 1, "one body, not K");
+    assert_eq!(mean[0].frames(), 100);
+    for (h, p) in mean[0].T_world_head().iter().zip(&poses) {
+        assert!((h.translation - p.translation).length() < 1e-4, "the mean is stitched to the head");
+    }
+    let samples = offline(&poses, Some(&points), 10, 3, 3);
+    let j = mean[0].joints();
+    let head = mean[0].skeleton.head();
+    // Away from the head (whose rotation stitching recomputes), the mean rotation is nearer the
+    // samples than they are to each other: it is their centre (an equilateral triangle's is at
+    // 0.58 of a side), not one of them (which would be at 2/3 of the mean pairwise angle).
+    let (mut to_mean, mut between) = (0.0f64, 0.0f64);
+    for (i, q) in mean[0].local_rotations.iter().enumerate().filter(|(i, _)| i % j != head) {
+        let s: Vec<glam::Quat> = samples.iter().map(|m| m.local_rotations[i]).collect();
+        to_mean += s.iter().map(|x| angle(*q, *x) as f64).sum::<f64>() / 3.0;
+        between += (angle(s[0], s[1]) + angle(s[1], s[2]) + angle(s[0], s[2])) as f64 / 3.0;
+    }
+    assert!(between > 0.0, "the tiny package's samples differ");
+    assert!(to_mean < 0.62 * between, "mean-to-sample {to_mean:.1} vs sample-to-sample {between:.1}");
+    // At τ = 0 the K samples are the same, so their mean is the one sample.
+    let one = offline(&poses, Some(&points), 10, 3, 1);
+    let one_t0 = {
+        let mut e = hmd2_infer::Engine::new(
+            tiny(),
+            &hmd2_infer::EngineOptions { temperature: Some(0.0), ..Default::default() },
+        )
+        .unwrap();
+        let input = OfflineInput { T_world_head: &poses, points: Some(&points), image: None, offsets: None };
+        sample_sequence(&mut e, &input, &OfflineOptions { latency: 10, seed: 3, ..Default::default() }, |_, _| {})
+            .unwrap()
+            .motions
+    };
+    assert_ne!(one[0].local_rotations, one_t0[0].local_rotations);
+    let mean_t0 = offline_mean(&poses, Some(&points), 4, 0.0);
+    for (x, y) in mean_t0[0].local_rotations.iter().zip(&one_t0[0].local_rotations) {
+        assert!(angle(*x, *y) < 1e-4);
+    }
+}
+
 #[test]
 fn short_sequences_and_any_latency_work() {
     let (poses, points) = walk(300, 3);

@@ -5,7 +5,8 @@
 //!
 //! Aggregation: position errors are frame-weighted means over all frames of all sequences
 //! (cm); top-5 % is the mean over sequences of each sequence's 95th-percentile per-frame error;
-//! each statistic is computed per sample k, then reported as mean ± std over the K samples.
+//! each statistic is computed per sample k, then reported as mean ± std over the K samples
+//! (with `--mean-of-samples`, of the one body that is the samples' mean).
 //! The floor is the ground truth's (5th percentile of its lowest foot joint, the dataset's own
 //! definition); foot sliding uses the ground truth's contacts ([`hmd2_core::metrics::FootContact`]
 //! defaults: 5 cm, 0.2 m/s). FID and Diversity are in the feature space of
@@ -47,6 +48,10 @@ pub struct EvalArgs {
     /// Samples per diffusion model (regressors are deterministic: 1).
     #[arg(long, default_value_t = 8)]
     samples: usize,
+    /// Score the mean of the K samples (one body per frame; hmd2-infer's
+    /// `EngineOptions::mean_of_samples`) instead of each sample.
+    #[arg(long)]
+    mean_of_samples: bool,
     /// Latency h (clamped to the window, see hmd2-infer); default: the paper's offline 180.
     #[arg(long, default_value_t = 180)]
     latency: usize,
@@ -69,6 +74,10 @@ pub struct EvalArgs {
     /// Evaluate only the first N sequences of the split (sorted by name).
     #[arg(long)]
     limit: Option<usize>,
+    /// Evaluate only the sequences with this style label (`hmd2.json`'s `style`, e.g.
+    /// `dataset-2_exhausted`); applied before `--limit`.
+    #[arg(long)]
+    style: Option<String>,
     /// Also run the latency and steps sweeps of the first diffusion model on this many sequences.
     #[arg(long, default_value_t = 0)]
     sweep_sequences: usize,
@@ -212,8 +221,9 @@ fn run_model(
     let mut engine = Engine::new(package, &EngineOptions { samples: k, ..options.clone() })?;
     let names: Vec<String> = engine.skeleton().joints.iter().map(|j| j.name.clone()).collect();
     let t0 = Instant::now();
-    let mut stats = vec![Vec::new(); k];
-    let mut feats = vec![Vec::new(); k];
+    let outputs = engine.outputs();
+    let mut stats = vec![Vec::new(); outputs];
+    let mut feats = vec![Vec::new(); outputs];
     let mut used_latency = latency;
     let mut frames = 0usize;
     let mut floor_errors = Vec::new();
@@ -248,6 +258,7 @@ fn run_model(
         settings: report::RunSettings {
             kind: format!("{kind:?}").to_lowercase(),
             samples: k,
+            mean_of_samples: engine.mean_of_samples() && k > 1,
             latency: used_latency,
             steps: engine.steps(),
             guidance: engine.guidance(),
@@ -306,10 +317,17 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
         steps: args.steps,
         guidance: args.guidance,
         temperature: args.temperature,
+        mean_of_samples: args.mean_of_samples,
         ..Default::default()
     };
     let (seq_dir, mut names) = split_names(args)?;
     names.sort();
+    if let Some(style) = &args.style {
+        names.retain(|n| label_of(&seq_dir.join(n), "style").as_deref() == Some(style.as_str()));
+        if names.is_empty() {
+            bail!("no sequence of the `{}` split has the style `{style}`", args.subset);
+        }
+    }
     if let Some(n) = args.limit {
         names = spread_by_content(&seq_dir, names, n);
     }
@@ -348,9 +366,10 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
         let r = run_model(m, &base, &seqs, args.samples, args.latency, args.floor_contact, &mut encoder, &bar)?;
         bar.finish_and_clear();
         println!(
-            "{}: {} samples, h = {}, S = {}, w = {}, τ = {}{}, {:.1} s",
+            "{}: {} samples{}, h = {}, S = {}, w = {}, τ = {}{}, {:.1} s",
             r.name,
             r.settings.samples,
+            if r.settings.mean_of_samples { " (their mean scored)" } else { "" },
             r.settings.latency,
             r.settings.steps,
             r.settings.guidance,
@@ -407,16 +426,20 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// A label (`content`, `style`) from a sequence's `hmd2.json`; `None` when absent or unreadable.
+fn label_of(dir: &Path, key: &str) -> Option<String> {
+    std::fs::read_to_string(dir.join("hmd2.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+        .and_then(|v| v[key].as_str().map(String::from))
+}
+
 /// `n` sequences taken round-robin over contents (labels from each `hmd2.json`), so a limited
 /// run still covers every activity.
 fn spread_by_content(seq_dir: &Path, names: Vec<String>, n: usize) -> Vec<String> {
     let mut by: BTreeMap<String, Vec<String>> = BTreeMap::new();
     for name in names {
-        let content = std::fs::read_to_string(seq_dir.join(&name).join("hmd2.json"))
-            .ok()
-            .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
-            .and_then(|v| v["content"].as_str().map(String::from))
-            .unwrap_or_default();
+        let content = label_of(&seq_dir.join(&name), "content").unwrap_or_default();
         by.entry(content).or_default().push(name);
     }
     let mut out = Vec::new();

@@ -40,6 +40,8 @@ pub type Metrics = BTreeMap<&'static str, MeanStd>;
 pub struct RunSettings {
     pub kind: String,
     pub samples: usize,
+    /// The K samples were scored as one body, their mean (`--mean-of-samples`).
+    pub mean_of_samples: bool,
     pub latency: usize,
     pub steps: usize,
     /// Classifier-free guidance weight on the PC condition (1: none).
@@ -246,7 +248,7 @@ pub fn build(
         command: std::env::args().collect::<Vec<_>>().join(" "),
         machine: machine(),
         settings: serde_json::json!({
-            "subset": args.subset, "sequences": seqs.len(), "frames": frames, "samples": args.samples,
+            "subset": args.subset, "style": args.style, "sequences": seqs.len(), "frames": frames, "samples": args.samples,
             "latency_requested": args.latency, "steps": args.steps, "motion_encoder": args.motion_encoder,
             "sweep_sequences": args.sweep_sequences, "sweep_samples": args.sweep_samples, "precision": args.precision,
         }),
@@ -292,11 +294,12 @@ pub fn write(dir: &Path, r: &Report) -> anyhow::Result<()> {
         let cells: Vec<String> = cols.iter().map(|k| cell(&m.overall, k)).collect();
         writeln!(
             md,
-            "| {} ({}{}) | {} | {} | {} | {} | {} | {} |",
+            "| {} ({}{}) | {}{} | {} | {} | {} | {} | {} |",
             m.name,
             m.settings.kind,
             if m.settings.floor_contact { ", floor contact" } else { "" },
             m.settings.samples,
+            if m.settings.mean_of_samples { " (mean)" } else { "" },
             m.settings.latency,
             m.settings.steps,
             m.settings.guidance,
