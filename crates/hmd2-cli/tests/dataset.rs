@@ -129,17 +129,21 @@ fn dataset_sequences_are_consistent() {
     // `hmd2 eval` on the test split with a tiny random package of this skeleton: the report has
     // the documented schema. (The numbers of a random model mean nothing.)
     let pkg = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/tiny-bandai");
+    let eval = |extra: &[&str], rep: &Path| {
+        Command::new(env!("CARGO_BIN_EXE_hmd2"))
+            .args(["eval", "--samples", "2", "--latency", "30", "--motion-encoder", "absent", "--sequences"])
+            .arg(&out)
+            .arg("--model")
+            .arg(&pkg)
+            .arg("--report")
+            .arg(rep)
+            .args(extra)
+            .output()
+            .unwrap()
+    };
     let rep = tmp.path().join("report");
-    let status = Command::new(env!("CARGO_BIN_EXE_hmd2"))
-        .args(["eval", "--samples", "2", "--latency", "30", "--motion-encoder", "absent", "--sequences"])
-        .arg(&out)
-        .arg("--model")
-        .arg(&pkg)
-        .arg("--report")
-        .arg(&rep)
-        .status()
-        .unwrap();
-    assert!(status.success());
+    let o = eval(&[], &rep);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let r: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(rep.join("report.json")).unwrap()).unwrap();
     let m = &r["models"][0];
@@ -160,18 +164,6 @@ fn dataset_sequences_are_consistent() {
 
     // `--style` keeps the sequences of one style (an unknown one is refused), and
     // `--mean-of-samples` scores one body, the mean of the K samples.
-    let eval = |extra: &[&str], rep: &Path| {
-        Command::new(env!("CARGO_BIN_EXE_hmd2"))
-            .args(["eval", "--samples", "2", "--latency", "30", "--motion-encoder", "absent", "--sequences"])
-            .arg(&out)
-            .arg("--model")
-            .arg(&pkg)
-            .arg("--report")
-            .arg(rep)
-            .args(extra)
-            .output()
-            .unwrap()
-    };
     let style = styles.keys().next().unwrap().clone();
     let rep2 = tmp.path().join("report-mean");
     let o = eval(&["--style", &style, "--mean-of-samples"], &rep2);
