@@ -1,4 +1,4 @@
-// Environment feature of hmd2 (DESIGN.md §6): for every (frame, voxel), the distance from the
+// Environment feature of hmd2 (docs/design.md §6): for every (frame, voxel), the distance from the
 // voxel centre to the closest scene point inside the frame's yaw-aligned 2 m cube, truncated at
 // 0.1 m. Host code: crates/hmd2-voxel/src/gpu.rs, which also documents the buffers.
 //

@@ -1,6 +1,6 @@
 """Configuration dataclasses: one place for every size and hyper-parameter.
 
-Sizes are chosen for the engine's budget (DESIGN.md §7): a window of T = 120 frames (2 s at
+Sizes are chosen for the engine's budget (docs/design.md §7): a window of T = 120 frames (2 s at
 60 Hz; half of the Bandai-Namco clips are shorter than 4 s), width 256, 4 Transformer layers —
 about 1 GFLOP per denoiser step, ~8 ms fp32 / ~3 ms int8 on one core of the dev machine.
 """

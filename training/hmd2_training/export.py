@@ -80,7 +80,7 @@ INT8_METHOD = "onnxruntime.quantization.quantize_dynamic(QInt8, reduce_range=Tru
 
 
 def quantize_int8(src, dst):
-    """ONNX Runtime dynamic quantisation (int8 weights, DynamicQuantizeMatMul; DESIGN.md §7).
+    """ONNX Runtime dynamic quantisation (int8 weights, DynamicQuantizeMatMul; docs/design.md §7).
     ``reduce_range`` (7-bit weights): on x86 CPUs without VNNI (AVX2 only) ONNX Runtime's u8·s8
     kernels saturate their 16-bit pair sums with full-range weights (measured: relative RMS 0.28
     instead of 0.01 on an AMD EPYC), which onnxruntime's quantisation docs warn about.

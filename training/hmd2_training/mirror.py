@@ -1,6 +1,6 @@
 """Left-right mirroring of training windows: a data augmentation that doubles the motions.
 
-The mirror is the reflection ``S = diag(1, −1, 1)`` of a window's canonical frame (DESIGN.md §2.3:
+The mirror is the reflection ``S = diag(1, −1, 1)`` of a window's canonical frame (docs/design.md §2.3:
 +X is the first frame's heading, +Y left, +Z up). Mirroring the world across that plane maps the
 canonical frame of a window onto the canonical frame of the mirrored window, so each exported
 tensor has a closed-form mirror; nothing is recomputed from the raw data:
