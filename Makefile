@@ -3,18 +3,26 @@ SHELL := /bin/bash
 VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
+RUNTIME_STAMP := $(VENV)/.runtime-installed
 
-.PHONY: demo test venv lint rust-test py-test golden viewer viewer-screenshot
+.PHONY: demo test venv runtime-venv lint rust-test py-test golden viewer viewer-screenshot
 
-$(STAMP): training/requirements.txt
+# The demo and the viewer need only ONNX Runtime; the tests and training add PyTorch on top.
+$(RUNTIME_STAMP): training/requirements-runtime.txt
 	test -x $(PY) || python3 -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -r training/requirements-runtime.txt
+	touch $(RUNTIME_STAMP)
+
+$(STAMP): $(RUNTIME_STAMP) training/requirements.txt
 	$(PY) -m pip install --quiet -r training/requirements.txt
 	touch $(STAMP)
 
+runtime-venv: $(RUNTIME_STAMP)
+
 venv: $(STAMP)
 
-demo: venv
+demo: runtime-venv
 	cargo run --release -p hmd2-cli -- demo
 
 lint:
@@ -34,9 +42,9 @@ golden:
 	cargo run -p hmd2-cli -- golden --out tests/golden
 
 # The replay window on the shipped Aria sample (generates the body with the shipped model).
-viewer: venv
+viewer: runtime-venv
 	cargo run --release -p hmd2-viewer -- ../shared/data/aria-mps-sample
 
 # docs/viewer.png, made by the viewer's headless mode (offscreen wgpu; lavapipe without a GPU).
-viewer-screenshot: venv
+viewer-screenshot: runtime-venv
 	cargo run --release -p hmd2-viewer -- ../shared/data/aria-mps-sample --samples 3 --frame 300 --screenshot docs/viewer.png
