@@ -1,4 +1,5 @@
-"""The model card names the split the package trained on (export.py records it from split.json)."""
+"""Model cards: the split the package trained on reaches the card (export.py records it from split.json), and
+regenerating a card keeps its hand-written Recipe and Notes sections."""
 import json
 
 from hmd2_training.card import split_text
