@@ -1,4 +1,4 @@
-//! Readers and writers of the real data formats (DESIGN.md §3). Each converts to hmd2's
+//! Readers and writers of the real data formats (docs/design.md §3). Each converts to hmd2's
 //! conventions (metres, Z up, glam quaternions) once, at the boundary, and reports bad input as
 //! a typed [`crate::Error`] naming the file, the place and the problem.
 
@@ -8,6 +8,7 @@ pub mod gltf;
 pub mod motion_npz;
 pub mod mvnx;
 pub mod nymeria;
+pub mod output;
 pub mod xsens;
 
 use std::fs::File;

@@ -11,7 +11,7 @@
 //! [`read_motions_npz`].
 
 use std::fs::File;
-use std::io::BufReader;
+use std::io::{BufReader, Write};
 use std::path::Path;
 
 use glam::{Quat, Vec3};
@@ -19,6 +19,7 @@ use npyz::npz::{NpzArchive, NpzWriter};
 use npyz::WriterBuilder;
 
 use super::nymeria::{field, require, scalar};
+use super::output::atomic;
 use crate::error::{Error, ErrorKind, Location, Result};
 use crate::motion::Motion;
 use crate::skeleton::{Joint, Skeleton};
@@ -53,19 +54,20 @@ pub fn write_motions_npz(path: &Path, motions: &[Motion], meta: serde_json::Valu
     let parents: Vec<i64> = m0.skeleton.joints.iter().map(|x| x.parent.map_or(-1, |p| p as i64)).collect();
     let offsets: Vec<f32> = m0.offsets.iter().flat_map(|o| o.to_array()).collect();
     let times: Vec<f64> = (0..n).map(|i| i as f64 / m0.fps).collect();
-    let io = |e: std::io::Error| Error::io(path, e);
-    let mut npz = NpzWriter::create(path).map_err(io)?;
-    let mut f32s = |name: &str, shape: &[u64], v: &[f32]| -> std::io::Result<()> {
-        let mut w = npz.array(name, Default::default())?.default_dtype().shape(shape).begin_nd()?;
-        w.extend(v.iter().copied())?;
-        w.finish()
-    };
-    f32s("global_positions", &[k, n, j, 3], &pos).map_err(io)?;
-    f32s("global_rotations_xyzw", &[k, n, j, 4], &grot).map_err(io)?;
-    f32s("local_rotations_xyzw", &[k, n, j, 4], &lrot).map_err(io)?;
-    f32s("root_translation", &[k, n, 3], &root).map_err(io)?;
-    f32s("offsets", &[j, 3], &offsets).map_err(io)?;
-    let mut write_rest = || -> std::io::Result<()> {
+    // Written through a temporary file and renamed (docs/design.md §8): a failed write never leaves
+    // a partial .npz or destroys the previous one.
+    atomic(path, |file| {
+        let mut npz = NpzWriter::new(file);
+        let mut f32s = |name: &str, shape: &[u64], v: &[f32]| -> std::io::Result<()> {
+            let mut w = npz.array(name, Default::default())?.default_dtype().shape(shape).begin_nd()?;
+            w.extend(v.iter().copied())?;
+            w.finish()
+        };
+        f32s("global_positions", &[k, n, j, 3], &pos)?;
+        f32s("global_rotations_xyzw", &[k, n, j, 4], &grot)?;
+        f32s("local_rotations_xyzw", &[k, n, j, 4], &lrot)?;
+        f32s("root_translation", &[k, n, 3], &root)?;
+        f32s("offsets", &[j, 3], &offsets)?;
         let mut w = npz.array("parents", Default::default())?.default_dtype().shape(&[j]).begin_nd()?;
         w.extend(parents.iter().copied())?;
         w.finish()?;
@@ -74,9 +76,11 @@ pub fn write_motions_npz(path: &Path, motions: &[Motion], meta: serde_json::Valu
         w.finish()?;
         let mut w = npz.array("fps", Default::default())?.default_dtype().shape(&[1]).begin_nd()?;
         w.extend([m0.fps])?;
-        w.finish()
-    };
-    write_rest().map_err(io)?;
+        w.finish()?;
+        // Finish the archive here, so its errors are reported (a drop would only log them).
+        npz.zip_writer().finish().map_err(std::io::Error::other)?;
+        Ok(())
+    })?;
     let mut meta = if meta.is_object() { meta } else { serde_json::json!({}) };
     meta["joint_names"] = m0.skeleton.joints.iter().map(|j| j.name.clone()).collect::<Vec<_>>().into();
     meta["skeleton"] = m0.skeleton.name.clone().into();
@@ -91,7 +95,7 @@ pub fn write_motions_npz(path: &Path, motions: &[Motion], meta: serde_json::Valu
     let side = path.with_extension("json");
     let text = serde_json::to_string_pretty(&meta)
         .map_err(|e| Error::invalid("motion npz", ErrorKind::Syntax, e.to_string()))?;
-    std::fs::write(&side, text).map_err(|e| Error::io(&side, e))
+    atomic(&side, |w| w.write_all(text.as_bytes()))
 }
 
 /// Reads the K motions of a file written by [`write_motions_npz`]. Joint names come from the side
