@@ -28,6 +28,7 @@ demo: runtime-venv
 lint:
 	cargo fmt --all -- --check
 	cargo clippy --workspace --all-targets -- -D warnings
+	python3 tools/import_cycles.py --self-test
 
 rust-test: venv
 	cargo test --workspace

@@ -1,4 +1,4 @@
-//! The device→head calibration `T_device_head` (DESIGN.md §3.1).
+//! The device→head calibration `T_device_head` (docs/design.md §3.1).
 //!
 //! Aria's `T_world_device` is the pose of a camera-like device frame (Aria's left SLAM camera),
 //! not of the head. The head frame is the Xsens convention (+X forward, +Y left, +Z up) at the
@@ -9,9 +9,9 @@
 //! expressed in the device frame and averaged over the frames where the wearer walks faster
 //! than 0.5 m/s. Over 463 walking frames the sample gives head +X (forward) = device
 //! (−0.024, −0.999, −0.038), head +Y (left) = device (−0.141, −0.034, 0.990), head +Z (up) = device
-//! (−0.990, 0.029, −0.140): up ≈ device −X (as DESIGN.md says, tilted 8°), but forward ≈ device
+//! (−0.990, 0.029, −0.140): up ≈ device −X (as docs/design.md says, tilted 8°), but forward ≈ device
 //! **−Y** and device +Z points to the wearer's **left** — the device frame is Aria's left SLAM
-//! camera, which looks out sideways. DESIGN.md §3.1's "head +X ≈ device +Z" is contradicted by
+//! camera, which looks out sideways. docs/design.md §3.1's "head +X ≈ device +Z" is contradicted by
 //! the measurement; we follow the measurement. The shipped default is the
 //! measured rotation, rounded; a test re-measures it from the sample.
 //!
@@ -50,8 +50,11 @@ pub fn default_T_device_head() -> Iso3 {
 /// The result of [`measure_rotation_device_head`].
 #[derive(Debug, Clone, Copy)]
 pub struct MeasuredRotation {
+    /// The measured `R_device_head` (head axes expressed in the device frame).
     pub rotation: Quat,
+    /// Trajectory samples at the rate used for the measurement.
     pub frames: usize,
+    /// Of those, the frames that counted as walking (the ones averaged).
     pub walking_frames: usize,
 }
 

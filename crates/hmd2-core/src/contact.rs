@@ -40,9 +40,13 @@ pub fn floor_from_points(points: &[Vec3], T_world_head: &[Iso3]) -> Option<f32> 
 /// (toes), whose lowest point must stay above the floor.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Leg {
+    /// The upper-leg joint (index into the skeleton).
     pub hip: usize,
+    /// The knee (lower-leg) joint.
     pub knee: usize,
+    /// The ankle (foot) joint.
     pub ankle: usize,
+    /// The ankle's descendants among the feet (toe joints), possibly none.
     pub toes: Vec<usize>,
 }
 

@@ -71,27 +71,48 @@ pub enum Error {
     /// The file could not be opened or read.
     #[error("{path}: {source}")]
     Io {
+        /// The file.
         path: PathBuf,
+        /// What the operating system reported.
         #[source]
         source: std::io::Error,
     },
     /// The file was read but its content is wrong.
     #[error("{path}: {at}: {kind}: {detail}")]
-    Data { path: PathBuf, at: Location, kind: ErrorKind, detail: String },
+    Data {
+        /// The file.
+        path: PathBuf,
+        /// Where in it (line, row, field, or the whole file).
+        at: Location,
+        /// The problem class.
+        kind: ErrorKind,
+        /// What exactly is wrong, for a person.
+        detail: String,
+    },
     /// In-memory input handed to a function is inconsistent (wrong lengths, bad skeleton).
     #[error("{what}: {kind}: {detail}")]
-    Invalid { what: String, kind: ErrorKind, detail: String },
+    Invalid {
+        /// The input (e.g. `skeleton xsens23`, `motion`).
+        what: String,
+        /// The problem class.
+        kind: ErrorKind,
+        /// What exactly is wrong, for a person.
+        detail: String,
+    },
 }
 
 impl Error {
+    /// An [`Error::Io`] for `path`.
     pub fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
         Error::Io { path: path.into(), source }
     }
 
+    /// An [`Error::Data`]: `path` was read, and at `at` its content has problem `kind`.
     pub fn data(path: impl Into<PathBuf>, at: Location, kind: ErrorKind, detail: impl Into<String>) -> Self {
         Error::Data { path: path.into(), at, kind, detail: detail.into() }
     }
 
+    /// An [`Error::Invalid`]: the in-memory input `what` has problem `kind`.
     pub fn invalid(what: impl Into<String>, kind: ErrorKind, detail: impl Into<String>) -> Self {
         Error::Invalid { what: what.into(), kind, detail: detail.into() }
     }
@@ -105,4 +126,5 @@ impl Error {
     }
 }
 
+/// `Result` with hmd2-core's [`Error`].
 pub type Result<T, E = Error> = std::result::Result<T, E>;

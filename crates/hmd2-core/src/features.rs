@@ -1,4 +1,4 @@
-//! Heading, window canonicalisation and head-motion features (DESIGN.md §2.2, §2.3, §6.3).
+//! Heading, window canonicalisation and head-motion features (docs/design.md §2.2, §2.3, §6.3).
 //!
 //! All poses here are `T_world_head` in the head convention (+X forward, +Y left, +Z up), world
 //! gravity-aligned with +Z up, metres, seconds.
@@ -32,6 +32,20 @@ pub const HEAD_FEATURE_DIM: usize = 18;
 pub const HEAD_FEATURES_VERSION: u32 = 1;
 
 /// The unit heading (on the ground plane) of a head rotation `R_world_head`.
+///
+/// ```
+/// use hmd2_core::features::{heading, yaw};
+/// use hmd2_core::glam::Quat;
+///
+/// // Turned 30° left and looking 20° down: pitch does not change the heading.
+/// let turn = Quat::from_rotation_z(30f32.to_radians());
+/// let r = turn * Quat::from_rotation_y(20f32.to_radians());
+/// assert!((yaw(r) - 30f32.to_radians()).abs() < 1e-6);
+/// // Looking straight down the forward axis has no ground projection; the top of the head
+/// // points forward instead, so the heading stays the same.
+/// let down = turn * Quat::from_rotation_y(std::f32::consts::FRAC_PI_2);
+/// assert!((heading(down) - heading(r)).length() < 1e-5);
+/// ```
 pub fn heading(r_world_head: Quat) -> Vec2 {
     let forward = r_world_head * Vec3::X;
     let f = Vec2::new(forward.x, forward.y);
@@ -84,10 +98,12 @@ impl CanonicalFrame {
         Iso3::new(Quat::from_rotation_z(self.yaw), self.origin)
     }
 
+    /// A world pose in the canonical frame: `T_canon_x = T_canon_world · T_world_x`.
     pub fn to_canonical(&self, T_world_x: &Iso3) -> Iso3 {
         self.T_canon_world() * *T_world_x
     }
 
+    /// A canonical pose back in the world: `T_world_x = T_world_canon · T_canon_x`.
     pub fn to_world(&self, T_canon_x: &Iso3) -> Iso3 {
         self.T_world_canon() * *T_canon_x
     }

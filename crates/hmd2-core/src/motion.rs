@@ -11,6 +11,7 @@ use crate::transform::Iso3;
 /// A motion on a skeleton.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Motion {
+    /// The kinematic tree (joint names, parents, rest offsets, head frame).
     pub skeleton: Skeleton,
     /// The subject's bone vectors (m, parent frame); the skeleton's rest offsets by default.
     pub offsets: Vec<Vec3>,
@@ -57,14 +58,17 @@ impl Motion {
         Ok(Self { skeleton, offsets, fps, local_rotations, root_translations })
     }
 
+    /// Number of frames.
     pub fn frames(&self) -> usize {
         self.root_translations.len()
     }
 
+    /// Number of joints.
     pub fn joints(&self) -> usize {
         self.skeleton.len()
     }
 
+    /// Seconds from the first frame to the last: `(frames − 1) / fps` (0 for one frame).
     pub fn duration_s(&self) -> f64 {
         self.frames().saturating_sub(1) as f64 / self.fps
     }

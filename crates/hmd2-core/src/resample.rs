@@ -11,8 +11,11 @@ use crate::transform::Iso3;
 /// Where an output sample falls in the input: between `index` and `index + 1`, at fraction `alpha`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SamplePoint {
+    /// The output sample's time (s, on the input's clock).
     pub time_s: f64,
+    /// The first of the two input samples it lies between (the last pair at the end).
     pub index: usize,
+    /// Fraction of the way from input `index` to `index + 1`, in [0, 1].
     pub alpha: f32,
 }
 
@@ -89,6 +92,25 @@ pub fn slerp_shortest(a: Quat, b: Quat, t: f32) -> Quat {
 }
 
 /// Resamples a pose trajectory to `fps`; returns the output times (s) and poses.
+///
+/// Positions are interpolated linearly, rotations by the shortest slerp; the output starts at the
+/// first input time and stops at the last sample that lies inside the input.
+///
+/// ```
+/// use hmd2_core::glam::Vec3;
+/// use hmd2_core::resample::resample_poses;
+/// use hmd2_core::Iso3;
+///
+/// // 0.1 s at 1 kHz of a head moving at 1 m/s along +X, to 60 Hz.
+/// let times: Vec<f64> = (0..=100).map(|i| i as f64 * 1e-3).collect();
+/// let poses: Vec<Iso3> = times.iter().map(|&t| Iso3::from_translation(Vec3::new(t as f32, 0.0, 1.6))).collect();
+/// let (t60, p60) = resample_poses(&times, &poses, 60.0)?;
+/// assert_eq!(t60.len(), 7); // 0, 1/60, …, 6/60 s
+/// assert!((p60[3].translation.x - 0.05).abs() < 1e-6);
+/// // Timestamps must increase: a repeated one is an error, not a division by zero.
+/// assert!(resample_poses(&[0.0, 0.0], &poses[..2], 60.0).is_err());
+/// # Ok::<(), hmd2_core::Error>(())
+/// ```
 pub fn resample_poses(times_s: &[f64], poses: &[Iso3], fps: f64) -> Result<(Vec<f64>, Vec<Iso3>)> {
     if times_s.len() != poses.len() {
         return Err(Error::invalid(

@@ -81,12 +81,16 @@ pub fn quat_to_wxyz(q: Quat) -> [f32; 4] {
 /// A coordinate axis of a BVH rotation channel.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Axis {
+    /// The X axis.
     X,
+    /// The Y axis.
     Y,
+    /// The Z axis.
     Z,
 }
 
 impl Axis {
+    /// The axis' unit vector.
     pub fn unit(self) -> Vec3 {
         match self {
             Axis::X => Vec3::X,

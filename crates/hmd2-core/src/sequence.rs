@@ -17,9 +17,13 @@ use crate::transform::Iso3;
 /// Where each part of a sequence was found.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SequencePaths {
+    /// The sequence folder.
     pub root: PathBuf,
+    /// `closed_loop_trajectory.csv`.
     pub trajectory: PathBuf,
+    /// The SLAM point file, when there is one.
     pub points: Option<PathBuf>,
+    /// The ground-truth body file (`body/`), when there is one.
     pub body: Option<PathBuf>,
 }
 
@@ -27,8 +31,11 @@ pub struct SequencePaths {
 #[derive(Debug, Clone)]
 #[allow(non_snake_case)]
 pub struct Sequence {
+    /// The folder's name.
     pub name: String,
+    /// Where each part was found.
     pub paths: SequencePaths,
+    /// The device trajectory (`T_world_device`, ~1 kHz).
     pub trajectory: Trajectory,
     /// Raw points (apply a [`aria::ConfidenceFilter`] before use).
     pub points: Option<PointCloud>,

@@ -12,6 +12,7 @@ use crate::error::{Error, ErrorKind, Result};
 /// One joint of a skeleton.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Joint {
+    /// The joint's name (unique in its skeleton).
     pub name: String,
     /// Index of the parent joint, `None` for the root.
     pub parent: Option<usize>,
@@ -19,7 +20,7 @@ pub struct Joint {
     pub offset: Vec3,
 }
 
-/// Joint index sets used by the metrics (DESIGN.md §2.7).
+/// Joint index sets used by the metrics (docs/design.md §2.7).
 #[derive(Debug, Clone, PartialEq, Eq, Default, Serialize, Deserialize)]
 pub struct JointGroups {
     /// The two wrist/hand joints.
@@ -40,8 +41,11 @@ pub struct JointGroups {
 /// A kinematic tree.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Skeleton {
+    /// The skeleton's name (`xsens23`, or a BVH file's stem).
     pub name: String,
+    /// Joints, parents before children; the root is joint 0.
     pub joints: Vec<Joint>,
+    /// The joint sets the metrics and the stitching use.
     pub groups: JointGroups,
     /// `R_joint_head`: the rotation from the head frame (Xsens convention: +X forward, +Y left,
     /// +Z up) to the head joint's own frame. Identity for the Xsens skeleton; BVH skeletons
@@ -50,7 +54,7 @@ pub struct Skeleton {
     pub head_frame: Quat,
 }
 
-/// Xsens 23-segment skeleton in Nymeria's order (DESIGN.md §3.3), with default offsets in
+/// Xsens 23-segment skeleton in Nymeria's order (docs/design.md §3.3), with default offsets in
 /// metres **from the MVNX sample's segment definitions** (`xsens-mvnx-sample/test_mocap.mvnx`, one
 /// real adult MVN calibration): each offset is the `pos_b` of the joint point (`jL5S1`, `jL4L3`,
 /// `jRightHip`, …) in the parent segment, where the child segment's origin lies. Segment frames are
@@ -132,26 +136,32 @@ impl Skeleton {
         Self::new("xsens23", joints, Quat::IDENTITY).expect("built-in skeleton is valid")
     }
 
+    /// Number of joints.
     pub fn len(&self) -> usize {
         self.joints.len()
     }
 
+    /// Whether there is no joint.
     pub fn is_empty(&self) -> bool {
         self.joints.is_empty()
     }
 
+    /// Index of the joint called `name`, if any.
     pub fn index_of(&self, name: &str) -> Option<usize> {
         self.joints.iter().position(|j| j.name == name)
     }
 
+    /// Each joint's parent (`None` for the root).
     pub fn parents(&self) -> Vec<Option<usize>> {
         self.joints.iter().map(|j| j.parent).collect()
     }
 
+    /// Each joint's rest offset (m, parent frame).
     pub fn rest_offsets(&self) -> Vec<Vec3> {
         self.joints.iter().map(|j| j.offset).collect()
     }
 
+    /// Index of the head joint ([`JointGroups::head`]).
     pub fn head(&self) -> usize {
         self.groups.head
     }

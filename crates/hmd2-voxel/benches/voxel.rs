@@ -8,7 +8,7 @@
 use std::time::Duration;
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
-use hmd2_voxel::{synthetic, GpuContext, SceneIndex, VoxelGrid, VOXELS_PER_FRAME};
+use hmd2_voxel::{synthetic, SceneIndex, VoxelGrid, VOXELS_PER_FRAME};
 
 const SIZES: [usize; 3] = [10_000, 100_000, 1_000_000];
 
@@ -58,7 +58,9 @@ fn batch_cpu(c: &mut Criterion) {
     g.finish();
 }
 
+#[cfg(feature = "gpu")]
 fn batch_gpu(c: &mut Criterion) {
+    use hmd2_voxel::{wgpu, GpuContext};
     let ctx = match GpuContext::new() {
         Ok(ctx) => ctx,
         Err(e) => {
@@ -83,5 +85,8 @@ fn batch_gpu(c: &mut Criterion) {
     g.finish();
 }
 
+#[cfg(feature = "gpu")]
 criterion_group!(benches, frame_latency, batch_cpu, batch_gpu);
+#[cfg(not(feature = "gpu"))]
+criterion_group!(benches, frame_latency, batch_cpu);
 criterion_main!(benches);

@@ -16,7 +16,7 @@ use std::time::Instant;
 use hmd2_core::io::aria::ConfidenceFilter;
 use hmd2_core::{Iso3, Sequence};
 use hmd2_voxel::glam::Vec3;
-use hmd2_voxel::{synthetic, FrameCube, GpuVoxelizer, SceneIndex, VoxelGrid, VOXELS_PER_FRAME};
+use hmd2_voxel::{synthetic, FrameCube, SceneIndex, VoxelGrid, VOXELS_PER_FRAME};
 
 struct Args {
     scene: String,
@@ -107,28 +107,7 @@ fn main() -> Result<(), String> {
         batch_fps = batch_fps.max(frames as f64 / t.elapsed().as_secs_f64());
     }
 
-    let mut gpu_json = String::from("null");
-    if a.gpu {
-        let mut g = GpuVoxelizer::new(&index).map_err(|e| e.to_string())?;
-        let name = g.context().adapter_info().name.clone();
-        let mut gpu_values = Vec::new();
-        let mut fps = 0.0f64;
-        for _ in 0..a.reps.min(3) {
-            let t = Instant::now();
-            gpu_values = g.voxelize_batch(&T_world_head).map_err(|e| e.to_string())?;
-            fps = fps.max(frames as f64 / t.elapsed().as_secs_f64());
-        }
-        let n = frames.min(200);
-        let t = Instant::now();
-        for p in &T_world_head[..n] {
-            std::hint::black_box(g.voxelize_frame(p).map_err(|e| e.to_string())?);
-        }
-        let frame_us = t.elapsed().as_secs_f64() * 1e6 / n as f64;
-        let diff = gpu_values.iter().zip(&values).map(|(x, y)| (x - y).abs()).fold(0.0f32, f32::max);
-        gpu_json = format!(
-            "{{\"adapter\": \"{name}\", \"batch_fps\": {fps:.1}, \"frame_us\": {frame_us:.1}, \"max_abs_diff_vs_cpu\": {diff:e}}}"
-        );
-    }
+    let gpu_json = if a.gpu { gpu_json(&index, &T_world_head, &values, a.reps)? } else { String::from("null") };
 
     let occupied = values.iter().filter(|&&v| v < 0.1).count() as f64 / values.len().max(1) as f64;
     println!(
@@ -157,4 +136,36 @@ fn main() -> Result<(), String> {
         e(write_npy(&dir.join("values.npy"), &[frames as u64, 10, 10, 10], &values))?;
     }
     Ok(())
+}
+
+/// The GPU path's batch throughput, per-frame latency and agreement with the CPU values, as JSON.
+#[cfg(feature = "gpu")]
+#[allow(non_snake_case)]
+fn gpu_json(index: &SceneIndex, T_world_head: &[Iso3], values: &[f32], reps: usize) -> Result<String, String> {
+    let frames = T_world_head.len();
+    let mut g = hmd2_voxel::GpuVoxelizer::new(index).map_err(|e| e.to_string())?;
+    let name = g.context().adapter_info().name.clone();
+    let mut gpu_values = Vec::new();
+    let mut fps = 0.0f64;
+    for _ in 0..reps.min(3) {
+        let t = Instant::now();
+        gpu_values = g.voxelize_batch(T_world_head).map_err(|e| e.to_string())?;
+        fps = fps.max(frames as f64 / t.elapsed().as_secs_f64());
+    }
+    let n = frames.min(200);
+    let t = Instant::now();
+    for p in &T_world_head[..n] {
+        std::hint::black_box(g.voxelize_frame(p).map_err(|e| e.to_string())?);
+    }
+    let frame_us = t.elapsed().as_secs_f64() * 1e6 / n as f64;
+    let diff = gpu_values.iter().zip(values).map(|(x, y)| (x - y).abs()).fold(0.0f32, f32::max);
+    Ok(format!(
+        "{{\"adapter\": \"{name}\", \"batch_fps\": {fps:.1}, \"frame_us\": {frame_us:.1}, \"max_abs_diff_vs_cpu\": {diff:e}}}"
+    ))
+}
+
+#[cfg(not(feature = "gpu"))]
+#[allow(non_snake_case)]
+fn gpu_json(_: &SceneIndex, _: &[Iso3], _: &[f32], _: usize) -> Result<String, String> {
+    Err("--gpu needs the `gpu` feature (on by default; this build has it off)".into())
 }

@@ -1,9 +1,105 @@
-//! CPU paths: the hash-grid path and the brute-force oracle. Both evaluate the recipe of
-//! [`crate::cube`] with the same f32 operations.
+//! CPU paths: the hash-grid path and the brute-force oracle, and the [`SceneIndex`] methods
+//! that run them. Both evaluate the recipe of [`crate::cube`] with the same f32 operations.
+//!
+//! The index (`index.rs`) is the data structure; this file is what reads it, so the imports point
+//! one way: cpu → index.
+
+use rayon::prelude::*;
 
 use crate::cube::{dist2_to_voxel, finish, yaw_coords, RelCube};
+use crate::error::VoxelError;
 use crate::index::{cell_of, SceneIndex, INV_CELL};
 use crate::{voxel_index, VoxelGrid, CUBE_HALF_EXTENT_M, GRID_DIM, VOXELS_PER_FRAME};
+
+/// The CPU entry points (hash-grid path and brute force).
+impl SceneIndex {
+    /// One frame's grid on the CPU (hash-grid path), written to `out`.
+    pub fn voxelize_frame_into(&self, T_world_head: &hmd2_core::Iso3, out: &mut VoxelGrid) -> Result<(), VoxelError> {
+        let cube = self.rel_cube(T_world_head, 0)?;
+        grid_frame(self, &cube, out);
+        Ok(())
+    }
+
+    /// One frame's grid on the CPU (hash-grid path).
+    pub fn voxelize_frame(&self, T_world_head: &hmd2_core::Iso3) -> Result<Box<VoxelGrid>, VoxelError> {
+        let mut out = Box::new([0.0; VOXELS_PER_FRAME]);
+        self.voxelize_frame_into(T_world_head, &mut out)?;
+        Ok(out)
+    }
+
+    /// One frame's grid by brute force: the definition, literally (every point × every voxel, no
+    /// index). The oracle of the tests; slow.
+    pub fn voxelize_frame_brute(&self, T_world_head: &hmd2_core::Iso3) -> Result<Box<VoxelGrid>, VoxelError> {
+        let cube = self.rel_cube(T_world_head, 0)?;
+        let mut out = Box::new([0.0; VOXELS_PER_FRAME]);
+        brute_frame(&self.points, &cube, &mut out);
+        Ok(out)
+    }
+
+    /// Grids of many frames on the CPU, parallel over frames (rayon's pool): `[frames, 10, 10, 10]`
+    /// flattened, k fastest.
+    pub fn voxelize_batch(&self, T_world_head: &[hmd2_core::Iso3]) -> Result<Vec<f32>, VoxelError> {
+        let mut out = vec![0.0; T_world_head.len() * VOXELS_PER_FRAME];
+        self.voxelize_batch_into(T_world_head, &mut out, |_| {})?;
+        Ok(out)
+    }
+
+    /// [`Self::voxelize_batch`] into a caller's buffer (`frames × 1000`), calling `progress(frames
+    /// done)` every few thousand frames.
+    ///
+    /// ```
+    /// use hmd2_core::Iso3;
+    /// use hmd2_voxel::glam::Vec3;
+    /// use hmd2_voxel::{synthetic, SceneIndex, VoxelError, VOXELS_PER_FRAME};
+    ///
+    /// let points = synthetic::building(5_000, 7);
+    /// let poses = synthetic::walk(synthetic::building_side_m(points.len()), 120, 7); // 2 s at 60 Hz
+    /// let index = SceneIndex::new(&points)?;
+    /// let mut out = vec![0.0; poses.len() * VOXELS_PER_FRAME];
+    /// let mut reported = 0;
+    /// index.voxelize_batch_into(&poses, &mut out, |done| reported = done)?;
+    /// assert_eq!(reported, poses.len());
+    /// // The same numbers as the brute-force definition.
+    /// let brute = index.voxelize_batch_brute(&poses)?;
+    /// assert!(out.iter().zip(&brute).all(|(a, b)| (a - b).abs() <= 1e-6));
+    /// // A buffer of the wrong size is an error, and so is a non-finite pose.
+    /// assert!(matches!(index.voxelize_batch_into(&poses, &mut out[1..], |_| {}), Err(VoxelError::Shape(_))));
+    /// let nan = Iso3::from_translation(Vec3::NAN);
+    /// assert!(matches!(index.voxelize_batch(&[poses[0], nan]), Err(VoxelError::NonFinitePose { frame: 1 })));
+    /// # Ok::<(), VoxelError>(())
+    /// ```
+    pub fn voxelize_batch_into(
+        &self,
+        T_world_head: &[hmd2_core::Iso3],
+        out: &mut [f32],
+        mut progress: impl FnMut(usize),
+    ) -> Result<(), VoxelError> {
+        crate::check_batch_output(T_world_head.len(), out.len())?;
+        let cubes = self.rel_cubes(T_world_head)?;
+        const BLOCK: usize = 4096;
+        let mut done = 0;
+        for (cubes, out) in cubes.chunks(BLOCK).zip(out.chunks_mut(BLOCK * VOXELS_PER_FRAME)) {
+            out.par_chunks_mut(VOXELS_PER_FRAME).zip(cubes.par_iter()).with_min_len(16).for_each(|(grid, cube)| {
+                let grid: &mut VoxelGrid = grid.try_into().expect("chunks of VOXELS_PER_FRAME");
+                grid_frame(self, cube, grid);
+            });
+            done += cubes.len();
+            progress(done);
+        }
+        Ok(())
+    }
+
+    /// Grids of many frames by brute force (the definition; slow), parallel over frames.
+    pub fn voxelize_batch_brute(&self, T_world_head: &[hmd2_core::Iso3]) -> Result<Vec<f32>, VoxelError> {
+        let cubes = self.rel_cubes(T_world_head)?;
+        let mut out = vec![0.0; T_world_head.len() * VOXELS_PER_FRAME];
+        out.par_chunks_mut(VOXELS_PER_FRAME).zip(cubes.par_iter()).for_each(|(grid, cube)| {
+            let grid: &mut VoxelGrid = grid.try_into().expect("chunks of VOXELS_PER_FRAME");
+            brute_frame(&self.points, cube, grid);
+        });
+        Ok(out)
+    }
+}
 
 /// Slack (m) added to every cell range so f32 rounding can never drop a cell that holds a point.
 const MARGIN_M: f32 = 0.002;

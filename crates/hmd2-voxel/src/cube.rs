@@ -37,7 +37,22 @@ pub struct FrameCube {
 }
 
 impl FrameCube {
-    /// The cube of a head pose (DESIGN.md §6), using hmd2-core's heading definition.
+    /// The cube of a head pose (docs/design.md §6), using hmd2-core's heading definition.
+    ///
+    /// ```
+    /// use hmd2_core::Iso3;
+    /// use hmd2_voxel::glam::{Quat, Vec3};
+    /// use hmd2_voxel::FrameCube;
+    ///
+    /// // A head at 1.6 m turned 90° left (yaw) and looking 0.5 rad down (pitch).
+    /// let r = Quat::from_rotation_z(std::f32::consts::FRAC_PI_2) * Quat::from_rotation_y(0.5);
+    /// let cube = FrameCube::from_T_world_head(&Iso3::new(r, Vec3::new(2.0, 3.0, 1.6)));
+    /// assert!((cube.centre_world - Vec3::new(2.0, 3.0, 0.6)).length() < 1e-6); // 1 m below
+    /// assert!((cube.yaw() - std::f32::consts::FRAC_PI_2).abs() < 1e-6); // pitch ignored
+    /// // The voxel in front of the head (i = 9) lies along world +Y.
+    /// let front = cube.voxel_centre_world(9, 5, 5);
+    /// assert!((front - Vec3::new(1.9, 3.9, 0.7)).length() < 1e-5, "{front}");
+    /// ```
     pub fn from_T_world_head(T_world_head: &Iso3) -> Self {
         Self {
             centre_world: T_world_head.translation - Vec3::new(0.0, 0.0, CUBE_DROP_M),

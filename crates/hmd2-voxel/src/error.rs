@@ -5,10 +5,20 @@
 pub enum VoxelError {
     /// A scene point is NaN/infinite or too far from the scene origin for f32 cell indices.
     #[error("scene point {index} is {value:?}: {detail}")]
-    BadPoint { index: usize, value: [f32; 3], detail: &'static str },
+    BadPoint {
+        /// The point's index in the input slice.
+        index: usize,
+        /// The point as given (world, m).
+        value: [f32; 3],
+        /// What is wrong with it.
+        detail: &'static str,
+    },
     /// A head pose is not finite.
     #[error("head pose of frame {frame} is not finite")]
-    NonFinitePose { frame: usize },
+    NonFinitePose {
+        /// The pose's index in the input slice (0 for a single frame).
+        frame: usize,
+    },
     /// An output buffer or input array has the wrong length.
     #[error("shape: {0}")]
     Shape(String),

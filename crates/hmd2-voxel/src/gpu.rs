@@ -8,7 +8,7 @@
 //! Per submission: a `fill` pass writes 0.1 m everywhere, then `voxel_distance` runs one
 //! invocation per (frame, voxel, chunk) — dispatch z is the chunk: each invocation scans at most
 //! `chunk_size` of its voxel's candidate points, so no invocation exceeds lavapipe's loop cap
-//! (DESIGN.md §5); the number of chunks comes from a bound on the candidates of any voxel,
+//! (docs/design.md §5); the number of chunks comes from a bound on the candidates of any voxel,
 //! computed when the scene is uploaded. Chunks combine by `atomicMin` on the f32 bits.
 //!
 //! **No GPU**: [`GpuContext::new`] returns [`VoxelError::GpuUnavailable`]. On Linux without a GPU,
@@ -188,6 +188,7 @@ impl GpuContext {
         &self.device
     }
 
+    /// The device's queue.
     pub fn queue(&self) -> &wgpu::Queue {
         &self.queue
     }

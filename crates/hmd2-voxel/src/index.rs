@@ -10,10 +10,8 @@
 use glam::Vec3;
 use rayon::prelude::*;
 
-use crate::cpu;
 use crate::cube::{FrameCube, RelCube};
 use crate::error::VoxelError;
-use crate::{VoxelGrid, VOXELS_PER_FRAME};
 
 /// `1 / CELL_SIZE_M`: cell index of a coordinate is `⌊x · INV_CELL⌋`.
 pub(crate) const INV_CELL: f32 = 10.0;
@@ -78,6 +76,19 @@ pub struct SceneIndex {
 impl SceneIndex {
     /// Indexes world points (e.g. `PointCloud::filtered(ConfidenceFilter::default())`). The scene
     /// origin is the integer-metre point nearest to the centre of their bounding box.
+    ///
+    /// ```
+    /// use hmd2_voxel::glam::Vec3;
+    /// use hmd2_voxel::{SceneIndex, VoxelError};
+    ///
+    /// let index = SceneIndex::new(&[Vec3::new(10.2, -3.0, 1.0), Vec3::new(12.9, -1.0, 2.6)])?;
+    /// assert_eq!((index.len(), index.column_count()), (2, 2));
+    /// assert_eq!(index.origin(), Vec3::new(12.0, -2.0, 2.0)); // whole metres near the middle
+    /// // Bad input is an error naming the point, not a panic.
+    /// let bad = SceneIndex::new(&[Vec3::ZERO, Vec3::new(f32::NAN, 0.0, 0.0)]);
+    /// assert!(matches!(bad, Err(VoxelError::BadPoint { index: 1, .. })));
+    /// # Ok::<(), VoxelError>(())
+    /// ```
     pub fn new(points_world: &[Vec3]) -> Result<Self, VoxelError> {
         let origin = auto_origin(points_world)?;
         Self::with_origin(points_world, origin)
@@ -162,6 +173,7 @@ impl SceneIndex {
         self.points.len()
     }
 
+    /// Whether the scene has no point (every voxel is then 0.1).
     pub fn is_empty(&self) -> bool {
         self.points.is_empty()
     }
@@ -210,71 +222,6 @@ impl SceneIndex {
             return Err(VoxelError::NonFinitePose { frame });
         }
         Ok(FrameCube::from_T_world_head(T_world_head).relative_to(self.origin))
-    }
-
-    /// One frame's grid on the CPU (hash-grid path), written to `out`.
-    pub fn voxelize_frame_into(&self, T_world_head: &hmd2_core::Iso3, out: &mut VoxelGrid) -> Result<(), VoxelError> {
-        let cube = self.rel_cube(T_world_head, 0)?;
-        cpu::grid_frame(self, &cube, out);
-        Ok(())
-    }
-
-    /// One frame's grid on the CPU (hash-grid path).
-    pub fn voxelize_frame(&self, T_world_head: &hmd2_core::Iso3) -> Result<Box<VoxelGrid>, VoxelError> {
-        let mut out = Box::new([0.0; VOXELS_PER_FRAME]);
-        self.voxelize_frame_into(T_world_head, &mut out)?;
-        Ok(out)
-    }
-
-    /// One frame's grid by brute force: the definition, literally (every point × every voxel, no
-    /// index). The oracle of the tests; slow.
-    pub fn voxelize_frame_brute(&self, T_world_head: &hmd2_core::Iso3) -> Result<Box<VoxelGrid>, VoxelError> {
-        let cube = self.rel_cube(T_world_head, 0)?;
-        let mut out = Box::new([0.0; VOXELS_PER_FRAME]);
-        cpu::brute_frame(&self.points, &cube, &mut out);
-        Ok(out)
-    }
-
-    /// Grids of many frames on the CPU, parallel over frames (rayon's pool): `[frames, 10, 10, 10]`
-    /// flattened, k fastest.
-    pub fn voxelize_batch(&self, T_world_head: &[hmd2_core::Iso3]) -> Result<Vec<f32>, VoxelError> {
-        let mut out = vec![0.0; T_world_head.len() * VOXELS_PER_FRAME];
-        self.voxelize_batch_into(T_world_head, &mut out, |_| {})?;
-        Ok(out)
-    }
-
-    /// [`Self::voxelize_batch`] into a caller's buffer (`frames × 1000`), calling `progress(frames
-    /// done)` every few thousand frames.
-    pub fn voxelize_batch_into(
-        &self,
-        T_world_head: &[hmd2_core::Iso3],
-        out: &mut [f32],
-        mut progress: impl FnMut(usize),
-    ) -> Result<(), VoxelError> {
-        crate::check_batch_output(T_world_head.len(), out.len())?;
-        let cubes = self.rel_cubes(T_world_head)?;
-        const BLOCK: usize = 4096;
-        let mut done = 0;
-        for (cubes, out) in cubes.chunks(BLOCK).zip(out.chunks_mut(BLOCK * VOXELS_PER_FRAME)) {
-            out.par_chunks_mut(VOXELS_PER_FRAME).zip(cubes.par_iter()).with_min_len(16).for_each(|(grid, cube)| {
-                let grid: &mut VoxelGrid = grid.try_into().expect("chunks of VOXELS_PER_FRAME");
-                cpu::grid_frame(self, cube, grid);
-            });
-            done += cubes.len();
-            progress(done);
-        }
-        Ok(())
-    }
-
-    /// Grids of many frames by brute force (the definition; slow), parallel over frames.
-    pub fn voxelize_batch_brute(&self, T_world_head: &[hmd2_core::Iso3]) -> Result<Vec<f32>, VoxelError> {
-        let cubes = self.rel_cubes(T_world_head)?;
-        let mut out = vec![0.0; T_world_head.len() * VOXELS_PER_FRAME];
-        out.par_chunks_mut(VOXELS_PER_FRAME).zip(cubes.par_iter()).for_each(|(grid, cube)| {
-            let grid: &mut VoxelGrid = grid.try_into().expect("chunks of VOXELS_PER_FRAME");
-            cpu::brute_frame(&self.points, cube, grid);
-        });
-        Ok(out)
     }
 
     pub(crate) fn rel_cubes(&self, T_world_head: &[hmd2_core::Iso3]) -> Result<Vec<RelCube>, VoxelError> {

@@ -1,6 +1,6 @@
 //! # hmd2-voxel
 //!
-//! The environment feature of hmd2 (DESIGN.md §6): per frame, the SLAM points inside a 2 m cube
+//! The environment feature of hmd2 (docs/design.md §6): per frame, the SLAM points inside a 2 m cube
 //! centred 1 m below the head, turned with the head's **yaw only**, summarised as a 10 × 10 × 10
 //! grid of truncated distances. The streaming tracker calls it once per frame
 //! ([`SceneIndex::voxelize_frame`], [`GpuVoxelizer::voxelize_frame`]); dataset building calls it
@@ -40,23 +40,67 @@
 //! - Brute force ([`SceneIndex::voxelize_frame_brute`], [`SceneIndex::voxelize_batch_brute`]): the definition, literally; the oracle of the tests.
 //! - GPU path ([`GpuVoxelizer`], WGSL in `shaders/voxel_distance.wgsl`): one invocation per
 //!   (frame, voxel) scanning the ≤ 4 × 4 columns its 0.1 m ball reaches, with per-invocation scans
-//!   capped so no invocation loops more than lavapipe's 65,535 iterations (DESIGN.md §5).
+//!   capped so no invocation loops more than lavapipe's 65,535 iterations (docs/design.md §5).
+//!
+//! ## Features
+//! - `gpu` (default): the wgpu path ([`gpu`], `GpuContext`, `GpuVoxelizer`) and the `wgpu`
+//!   re-export. Without it the crate compiles no wgpu, pollster or bytemuck; the CPU paths, the
+//!   cube geometry and [`synthetic`] are unchanged. hmd2-infer depends on this crate with
+//!   `default-features = false`, so embedding the engine pulls in no GPU stack.
+//!
+//! ## Example
+//! A floor of points every 5 cm and a head 1.7 m above it, looking along +X: the cube spans
+//! z ∈ [−0.3, 1.7] m, so the floor passes through the centres of the voxels with k = 1.
+//!
+//! ```
+//! use hmd2_core::Iso3;
+//! use hmd2_voxel::glam::{Quat, Vec3};
+//! use hmd2_voxel::{voxel_index, SceneIndex, TRUNCATION_M, VOXELS_PER_FRAME};
+//!
+//! let floor: Vec<Vec3> = (-20..=20)
+//!     .flat_map(|x| (-20..=20).map(move |y| Vec3::new(x as f32 * 0.05, y as f32 * 0.05, 0.0)))
+//!     .collect();
+//! let index = SceneIndex::new(&floor)?; // once per scene
+//! let head = Iso3::new(Quat::IDENTITY, Vec3::new(0.0, 0.0, 1.7));
+//! let grid = index.voxelize_frame(&head)?; // [f32; 1000], k fastest
+//!
+//! // Voxel (5, 5, 1) is centred at (0.1, 0.1, 0.0): on a floor point.
+//! assert!(grid[voxel_index(5, 5, 1)] < 1e-6);
+//! // One layer up (z = 0.2 m) nothing is within 0.1 m: the truncation value.
+//! assert_eq!(grid[voxel_index(5, 5, 2)], TRUNCATION_M);
+//! // Turning the head up or down (pitch) does not move the cube; only yaw does.
+//! let nodding = Iso3::new(Quat::from_rotation_y(0.4), head.translation);
+//! let nodded = index.voxelize_frame(&nodding)?;
+//! assert!(grid.iter().zip(nodded.iter()).all(|(a, b)| (a - b).abs() <= 1e-6));
+//!
+//! // Many frames at once, in parallel: `[frames, 10, 10, 10]` flattened.
+//! let batch = index.voxelize_batch(&[head, nodding])?;
+//! assert_eq!(batch.len(), 2 * VOXELS_PER_FRAME);
+//! assert_eq!(batch[..VOXELS_PER_FRAME], grid[..]);
+//! # Ok::<(), hmd2_voxel::VoxelError>(())
+//! ```
+//!
+//! `examples/voxelize_points.rs` prints the grid of a real sequence's frame as text slices.
 
 #![allow(non_snake_case)]
+#![warn(missing_docs)]
 
 mod cpu;
 pub mod cube;
 mod error;
+#[cfg(feature = "gpu")]
 pub mod gpu;
 mod index;
 pub mod synthetic;
 
 pub use cube::{FrameCube, VOXEL_OFFSETS_M};
 pub use error::VoxelError;
+#[cfg(feature = "gpu")]
 pub use gpu::{GpuContext, GpuVoxelizer};
 pub use index::SceneIndex;
 
 pub use glam;
+#[cfg(feature = "gpu")]
 pub use wgpu;
 
 /// Voxels along each axis of the cube.
@@ -99,7 +143,7 @@ pub enum Backend {
     Brute,
     /// The hash-grid CPU path (parallel over frames in batches).
     CpuGrid,
-    /// The wgpu compute path.
+    /// The wgpu compute path (needs the `gpu` feature).
     Gpu,
 }
 

@@ -5,7 +5,9 @@ mod common;
 
 use std::path::Path;
 
-use common::{assert_grids_close, assert_in_range, gpu, occupied};
+#[cfg(feature = "gpu")]
+use common::gpu;
+use common::{assert_grids_close, assert_in_range, occupied};
 use hmd2_core::io::aria::ConfidenceFilter;
 use hmd2_core::Sequence;
 use hmd2_voxel::SceneIndex;
@@ -33,7 +35,10 @@ fn aria_sample_all_paths_agree() {
     let cpu4: Vec<f32> = cpu.chunks(1000).step_by(4).flatten().copied().collect();
     assert_grids_close("aria: grid vs brute", &cpu4, &brute);
 
-    let Some(ctx) = gpu() else { return };
-    let gpu = ctx.voxelizer(&index).unwrap().voxelize_batch(&poses).unwrap();
-    assert_grids_close("aria: gpu vs cpu grid", &gpu, &cpu);
+    #[cfg(feature = "gpu")]
+    {
+        let Some(ctx) = gpu() else { return };
+        let gpu = ctx.voxelizer(&index).unwrap().voxelize_batch(&poses).unwrap();
+        assert_grids_close("aria: gpu vs cpu grid", &gpu, &cpu);
+    }
 }

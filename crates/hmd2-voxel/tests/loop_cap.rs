@@ -1,11 +1,13 @@
 //! lavapipe stops every shader invocation after 65,535 loop iterations in total, silently
-//! (DESIGN.md §5). This scene gives one voxel 100,001 candidate points in one 0.1 m cell, with the
+//! (docs/design.md §5). This scene gives one voxel 100,001 candidate points in one 0.1 m cell, with the
 //! nearest one scanned **last** (highest z in its z-sorted column): a kernel that scanned them all
 //! in one invocation would miss it there and report ~0.061 m instead of ~0.022 m.
 
 mod common;
 
-use common::{assert_grids_close, gpu};
+use common::assert_grids_close;
+#[cfg(feature = "gpu")]
+use common::gpu;
 use hmd2_core::Iso3;
 use hmd2_voxel::glam::Vec3;
 use hmd2_voxel::synthetic::Rng;
@@ -34,6 +36,7 @@ fn cpu_sees_the_last_point() {
     assert_grids_close("grid vs brute", &g[..], &brute[..]);
 }
 
+#[cfg(feature = "gpu")]
 #[test]
 fn gpu_chunked_scan_is_not_truncated() {
     let Some(ctx) = gpu() else { return };

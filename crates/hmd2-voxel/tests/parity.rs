@@ -5,7 +5,9 @@ mod common;
 
 use std::f32::consts::FRAC_PI_2;
 
-use common::{assert_grids_close, assert_in_range, gpu, occupied};
+#[cfg(feature = "gpu")]
+use common::gpu;
+use common::{assert_grids_close, assert_in_range, occupied};
 use hmd2_core::Iso3;
 use hmd2_voxel::glam::{DVec2, DVec3, Quat, Vec3};
 use hmd2_voxel::synthetic::{uniform_box, Rng};
@@ -198,6 +200,7 @@ fn looking_straight_down_is_deterministic_and_keeps_the_heading() {
     }
 }
 
+#[cfg(feature = "gpu")]
 #[test]
 fn gpu_equals_cpu_on_random_and_degenerate_scenes() {
     let Some(ctx) = gpu() else { return };
@@ -215,6 +218,7 @@ fn gpu_equals_cpu_on_random_and_degenerate_scenes() {
     }
 }
 
+#[cfg(feature = "gpu")]
 #[test]
 fn gpu_chunked_scans_equal_cpu() {
     let Some(ctx) = gpu() else { return };

@@ -22,6 +22,7 @@ fn every_wgsl_file_validates() {
     }
 }
 
+#[cfg(feature = "gpu")]
 #[test]
 fn the_voxel_kernel_is_the_file_on_disk() {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shaders/voxel_distance.wgsl");

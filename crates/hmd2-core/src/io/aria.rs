@@ -1,4 +1,4 @@
-//! Project Aria MPS outputs (DESIGN.md §3.1), read as `projectaria_tools` reads them.
+//! Project Aria MPS outputs (docs/design.md §3.1), read as `projectaria_tools` reads them.
 //!
 //! - `closed_loop_trajectory.csv`: columns by name (extra columns ignored); pose
 //!   `T_world_device` with quaternion **xyzw** (`qx_world_device … qw_world_device`).
@@ -31,10 +31,12 @@ pub struct Trajectory {
 }
 
 impl Trajectory {
+    /// Number of poses.
     pub fn len(&self) -> usize {
         self.timestamps_us.len()
     }
 
+    /// Whether there is no pose.
     pub fn is_empty(&self) -> bool {
         self.timestamps_us.is_empty()
     }
@@ -45,6 +47,7 @@ impl Trajectory {
         self.timestamps_us.iter().map(|&t| (t - t0) as f64 * 1e-6).collect()
     }
 
+    /// Seconds from the first sample to the last (0 with fewer than two).
     pub fn duration_s(&self) -> f64 {
         match (self.timestamps_us.first(), self.timestamps_us.last()) {
             (Some(a), Some(b)) => (b - a) as f64 * 1e-6,
@@ -76,7 +79,9 @@ pub struct PointCloud {
 /// The confidence filter; a point passes when both values are strictly below the thresholds.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ConfidenceFilter {
+    /// A point passes when its `inv_dist_std` (1/m) is below this.
     pub max_inv_dist_std: f32,
+    /// … and its `dist_std` (m) is below this.
     pub max_dist_std: f32,
 }
 
@@ -92,16 +97,19 @@ impl ConfidenceFilter {
     pub const NONE: ConfidenceFilter =
         ConfidenceFilter { max_inv_dist_std: f32::INFINITY, max_dist_std: f32::INFINITY };
 
+    /// Whether a point with these uncertainties passes.
     pub fn passes(&self, inv_dist_std: f32, dist_std: f32) -> bool {
         inv_dist_std < self.max_inv_dist_std && dist_std < self.max_dist_std
     }
 }
 
 impl PointCloud {
+    /// Number of points (unfiltered).
     pub fn len(&self) -> usize {
         self.positions.len()
     }
 
+    /// Whether there is no point.
     pub fn is_empty(&self) -> bool {
         self.positions.is_empty()
     }
@@ -292,7 +300,9 @@ pub fn read_points_from_reader<R: Read>(input: R, path: &Path) -> Result<PointCl
 /// The files of one MPS SLAM output folder.
 #[derive(Debug, Clone, PartialEq)]
 pub struct MpsFiles {
+    /// `closed_loop_trajectory.csv`.
     pub trajectory: PathBuf,
+    /// `semidense_points.csv.gz` (or `global_points.csv.gz`), if present.
     pub points: Option<PathBuf>,
 }
 

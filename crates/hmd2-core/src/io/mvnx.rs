@@ -1,4 +1,4 @@
-//! Xsens MVNX (MVN's XML export, version 4; DESIGN.md §3.4).
+//! Xsens MVNX (MVN's XML export, version 4; docs/design.md §3.4).
 //!
 //! Read: `<subject frameRate=… segmentCount="23">`, its `<segments>` (labels in
 //! [`MVNX_SEGMENT_LABELS`] order — anything else is [`ErrorKind::UnknownJoint`] — and each
@@ -46,6 +46,7 @@ pub struct MvnxRecording {
 }
 
 impl MvnxRecording {
+    /// Number of (normal) frames.
     pub fn frames(&self) -> usize {
         self.times_ms.len()
     }

@@ -1,4 +1,4 @@
-//! Nymeria `body/xdata.npz` (DESIGN.md §3.2), read as the Nymeria tools read it.
+//! Nymeria `body/xdata.npz` (docs/design.md §3.2), read as the Nymeria tools read it.
 //!
 //! Keys used: `segment_tXYZ` `[N, 69]` (or `[N, 23, 3]`; segment origins, metres, Xsens world, Z
 //! up), `segment_qWXYZ` `[N, 92]` (or `[N, 23, 4]`; `R_world_segment` as **w x y z**),
@@ -48,13 +48,16 @@ pub const MAX_SNAP_DRIFT_US: i64 = 10_000;
 /// Foot contacts as stored: `frames × per_frame` values.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FootContacts {
+    /// Values per frame (`k` of the stored `[N, k]` array).
     pub per_frame: usize,
+    /// `frames × per_frame` values, frame-major, as stored.
     pub values: Vec<f32>,
 }
 
 /// The body data of an `xdata.npz`, repaired (see the module docs).
 #[derive(Debug, Clone, PartialEq)]
 pub struct NymeriaBody {
+    /// The `xdata.npz` it was read from.
     pub source: PathBuf,
     /// `frameRate`, Hz.
     pub frame_rate: f64,
@@ -64,6 +67,7 @@ pub struct NymeriaBody {
     pub orientations: Vec<Quat>,
     /// `frames × 23` segment origins, metres, Xsens world (Z up).
     pub positions: Vec<Vec3>,
+    /// `foot_contacts`, when the archive has it.
     pub foot_contacts: Option<FootContacts>,
     /// How many intervals were snapped to the nominal one.
     pub snapped_intervals: usize,
@@ -72,6 +76,7 @@ pub struct NymeriaBody {
 }
 
 impl NymeriaBody {
+    /// Number of frames.
     pub fn frames(&self) -> usize {
         self.timestamps_us.len()
     }

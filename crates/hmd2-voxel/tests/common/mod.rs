@@ -1,9 +1,12 @@
 //! Helpers shared by the integration tests.
 #![allow(dead_code)]
 
+#[cfg(feature = "gpu")]
 use std::sync::OnceLock;
 
-use hmd2_voxel::{GpuContext, VoxelError, GRID_DIM, VOXELS_PER_FRAME};
+#[cfg(feature = "gpu")]
+use hmd2_voxel::{GpuContext, VoxelError};
+use hmd2_voxel::{GRID_DIM, VOXELS_PER_FRAME};
 
 /// Parity tolerance (m).
 pub const TOL: f32 = 1e-6;
@@ -12,6 +15,7 @@ pub const TOL: f32 = 1e-6;
 ///
 /// Policy: GPU tests **fail** when `HMD2_REQUIRE_GPU=1` or `CI` is set (CI installs lavapipe, so
 /// a missing adapter there is a broken runner), and skip with a message otherwise.
+#[cfg(feature = "gpu")]
 pub fn gpu() -> Option<&'static GpuContext> {
     static CTX: OnceLock<Option<GpuContext>> = OnceLock::new();
     CTX.get_or_init(|| match GpuContext::new() {
