@@ -86,7 +86,7 @@ const XSENS23: [(&str, i32, [f32; 3]); 23] = [
     ("L_Toe", 21, [0.150185, 0.0, -0.070518]),
 ];
 
-/// MVNX segment labels in the same order as [`XSENS23`].
+/// MVNX segment labels in the same order as the joints of [`Skeleton::xsens23`].
 pub const MVNX_SEGMENT_LABELS: [&str; 23] = [
     "Pelvis",
     "L5",

@@ -56,7 +56,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let occupied = grid.iter().filter(|&&v| v < TRUNCATION_M).count();
     println!("{occupied} of {} voxels have a point within {TRUNCATION_M} m", grid.len());
 
-    // Rows are i (yaw-frame x, forward) from back to front; columns j (left) from right to left.
+    // One line per k; each |…| group is one i (yaw-frame x, back to front), and inside it the
+    // characters run from j = 9 (the head's left) to j = 0 (its right).
     for k in (0..GRID_DIM).rev() {
         let z = cube.voxel_centre_world(0, 0, k).z;
         let rows: Vec<String> = (0..GRID_DIM)

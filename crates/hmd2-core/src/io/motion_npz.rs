@@ -2,11 +2,11 @@
 //! global joint positions and rotations for analysis in NumPy, and local rotations, root
 //! translation, parents and offsets to rebuild the [`Motion`]s exactly.
 //!
-//! Arrays (float32 unless said): `global_positions` [K, N, J, 3] m, Z-up world;
-//! `global_rotations_xyzw` [K, N, J, 4]; `local_rotations_xyzw` [K, N, J, 4] (the root's is its
-//! world orientation); `root_translation` [K, N, 3] m (root position minus its offset);
-//! `parents` [J] int64 (−1 for the root); `offsets` [J, 3] m; `times_s` [N] float64; `fps` [1]
-//! float64. Joint names live in the JSON side file `X.json` (`joint_names`, `skeleton`, `arrays`
+//! Arrays (float32 unless said): `global_positions` `[K, N, J, 3]` m, Z-up world;
+//! `global_rotations_xyzw` `[K, N, J, 4]`; `local_rotations_xyzw` `[K, N, J, 4]` (the root's is its
+//! world orientation); `root_translation` `[K, N, 3]` m (root position minus its offset);
+//! `parents` `[J]` int64 (−1 for the root); `offsets` `[J, 3]` m; `times_s` `[N]` float64; `fps`
+//! `[1]` float64. Joint names live in the JSON side file `X.json` (`joint_names`, `skeleton`, `arrays`
 //! and the caller's run metadata), written by [`write_motions_npz`] and read back by
 //! [`read_motions_npz`].
 

@@ -95,7 +95,7 @@ impl Default for BvhOptions {
     }
 }
 
-/// How a [`Motion`] is written to BVH: the inverse of [`BvhOptions`].
+/// How a [`Motion`](crate::motion::Motion) is written to BVH: the inverse of [`BvhOptions`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct BvhWriteOptions {
     /// Metres per file unit: file value = metres / `unit_scale` (0.01 writes centimetres).
