@@ -30,11 +30,15 @@ lint:
 	cargo clippy --workspace --all-targets -- -D warnings
 	python3 tools/import_cycles.py --self-test
 
+# hmd2-infer loads ONNX Runtime only from ORT_DYLIB_PATH (or an explicit path): the tests get the
+# venv's library (an ORT_DYLIB_PATH already set wins); the binaries look for .venv themselves.
+ORT_LIB = $${ORT_DYLIB_PATH:-$$(ls -v $(CURDIR)/$(VENV)/lib/python3*/site-packages/onnxruntime/capi/libonnxruntime.so* | tail -1)}
+
 rust-test: venv
-	cargo test --workspace
+	ORT_DYLIB_PATH=$(ORT_LIB) cargo test --workspace
 
 py-test: venv
-	cd training && ../$(PY) -m pytest -q
+	cd training && ORT_DYLIB_PATH=$(ORT_LIB) ../$(PY) -m pytest -q
 
 test: lint rust-test py-test
 

@@ -41,6 +41,7 @@ enum Command {
 
 fn main() -> anyhow::Result<()> {
     let cli = Cli::parse();
+    use_venv_onnxruntime()?;
     match &cli.command {
         Command::Inspect(a) => inspect::run(a),
         Command::Golden(a) => golden::run(a),
@@ -51,4 +52,24 @@ fn main() -> anyhow::Result<()> {
         Command::Bench(a) => bench::run(a),
         Command::Eval(a) => eval::run(a),
     }
+}
+
+/// Points the engine at ONNX Runtime when `ORT_DYLIB_PATH` is not set: the `.venv` that
+/// `make venv` makes in the checkout, found upward from the current directory or the executable.
+/// (The library never searches; without either it reports how to configure the runtime.)
+fn use_venv_onnxruntime() -> anyhow::Result<()> {
+    if std::env::var_os(hmd2_infer::runtime::ORT_DYLIB_ENV).is_some_and(|v| !v.is_empty()) {
+        return Ok(());
+    }
+    let exe_dir = std::env::current_exe().ok().and_then(|e| e.parent().map(std::path::Path::to_path_buf));
+    let starts = [std::env::current_dir().ok(), exe_dir];
+    let found = starts
+        .iter()
+        .flatten()
+        .flat_map(|d| d.ancestors())
+        .find_map(|d| hmd2_infer::runtime::find_in_venv(&d.join(".venv")));
+    if let Some(lib) = found {
+        hmd2_infer::runtime::set_library_path(lib)?;
+    }
+    Ok(())
 }

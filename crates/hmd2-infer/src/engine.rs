@@ -43,6 +43,7 @@ pub struct EngineOptions {
     /// Scale of the initial noise x_T (`None`: the manifest's `defaults.temperature`, 1 when
     /// absent). Below 1 trades diversity for lower position error; 1 is the model's distribution.
     pub temperature: Option<f32>,
+    /// How the ONNX sessions are built (threads, execution provider).
     pub session: SessionConfig,
 }
 
@@ -75,8 +76,11 @@ pub struct Timings {
     pub scheduler: Duration,
     /// Decoding, FK and stitching.
     pub fk: Duration,
+    /// Windows run.
     pub windows: u64,
+    /// Denoiser (or regressor) calls (two per DDIM step with classifier-free guidance).
     pub denoiser_calls: u64,
+    /// Body frames decoded (per sample).
     pub frames_out: u64,
 }
 
@@ -85,15 +89,17 @@ enum Model {
     Regressor { session: RegressorSession, out: Vec<f32> },
 }
 
+internal! {
 /// The conditions of one window (raw features; the graphs normalise).
 #[derive(Debug, Clone, Copy)]
-pub struct WindowConditions<'a> {
+struct WindowConditions<'a> {
     /// `[T, 18]` head features in the window's canonical frame.
     pub head: &'a [f32],
     /// `[T, P]` PC features, `None` when unknown (the null feature is used).
     pub pc: Option<&'a [f32]>,
     /// `[T, D]` image embeddings, `None` when absent.
     pub image: Option<&'a [f32]>,
+}
 }
 
 /// A package's sessions and scratch buffers.
@@ -130,7 +136,7 @@ impl Engine {
     /// Opens the package's sessions.
     pub fn new(package: ModelPackage, options: &EngineOptions) -> Result<Self> {
         if options.samples == 0 {
-            return Err(InferError::InvalidInput("samples must be at least 1".into()));
+            return Err(InferError::invalid("EngineOptions::samples", "must be at least 1"));
         }
         let m = &package.manifest;
         let (model, steps) = match package.kind {
@@ -153,9 +159,10 @@ impl Engine {
         let guidance = options.guidance.unwrap_or(m.defaults.guidance);
         let temperature = options.temperature.unwrap_or(m.defaults.temperature);
         if !(guidance.is_finite() && temperature.is_finite() && temperature >= 0.0) {
-            return Err(InferError::InvalidInput(format!(
-                "guidance {guidance} must be finite and temperature {temperature} finite and ≥ 0"
-            )));
+            return Err(InferError::invalid(
+                "EngineOptions::guidance/temperature",
+                format!("guidance {guidance} must be finite and temperature {temperature} finite and ≥ 0"),
+            ));
         }
         let guided = guidance != 1.0 && package.pc_dim() > 0 && options.use_pc;
         Ok(Self {
@@ -177,10 +184,12 @@ impl Engine {
         })
     }
 
+    /// The package the engine runs.
     pub fn package(&self) -> &ModelPackage {
         &self.package
     }
 
+    /// The package's skeleton (joints, parents, mean bone offsets).
     pub fn skeleton(&self) -> &Skeleton {
         &self.package.skeleton
     }
@@ -219,10 +228,12 @@ impl Engine {
         self.temperature
     }
 
+    /// Window length T (frames).
     pub fn window(&self) -> usize {
         self.package.window()
     }
 
+    /// Motion values per frame F (6 × joints).
     pub fn motion_dim(&self) -> usize {
         self.package.motion_dim()
     }
@@ -236,6 +247,7 @@ impl Engine {
         }
     }
 
+    /// Image-embedding width D (0 when the package has no image condition).
     pub fn image_dim(&self) -> usize {
         self.package.image_dim()
     }
@@ -253,10 +265,12 @@ impl Engine {
         self.session
     }
 
+    /// Time spent per stage since the engine was made or [`Self::reset_timings`].
     pub fn timings(&self) -> Timings {
         self.timings
     }
 
+    /// Sets every timing and counter back to zero.
     pub fn reset_timings(&mut self) {
         self.timings = Timings::default();
     }
@@ -265,22 +279,27 @@ impl Engine {
         &mut self.timings
     }
 
+    internal! {
     /// PC features of voxel grids (`N × 1000` → `out`, `N × P`).
-    pub fn encode_pc(&mut self, voxels: &[f32], out: &mut Vec<f32>) -> Result<()> {
-        let enc =
-            self.pc_encoder.as_mut().ok_or_else(|| InferError::InvalidInput("the package has no PC encoder".into()))?;
+    fn encode_pc(&mut self, voxels: &[f32], out: &mut Vec<f32>) -> Result<()> {
+        let enc = self
+            .pc_encoder
+            .as_mut()
+            .ok_or_else(|| InferError::invalid("encode_pc", "the package has no PC encoder"))?;
         let t0 = Instant::now();
         let r = enc.encode_into(voxels, out);
         self.timings.pc_encoder += t0.elapsed();
         r
     }
+    }
 
+    internal! {
     /// Runs one window for all K samples into `out` (`K × T × F`, the window's canonical frame).
     ///
     /// `known` = (`K × T × F` values, n): the first n frames of every sample are known and their
     /// x̂0 is replaced by the known values at every reverse step (inpainting). `rngs` (one per
     /// sample) draw the initial noise and, with η > 0, the per-step noise.
-    pub fn run_window(
+    fn run_window(
         &mut self,
         cond: &WindowConditions<'_>,
         known: Option<(&[f32], usize)>,
@@ -290,18 +309,21 @@ impl Engine {
         let (t, f, k) = (self.window(), self.motion_dim(), self.samples);
         let row = t * f;
         if out.len() != k * row || rngs.len() != k {
-            return Err(InferError::InvalidInput(format!(
-                "run_window: output holds {} values and {} generators for K={k}, T={t}, F={f}",
-                out.len(),
-                rngs.len()
-            )));
+            return Err(InferError::invalid(
+                "run_window",
+                format!(
+                    "output holds {} values and {} generators for K={k}, T={t}, F={f}",
+                    out.len(),
+                    rngs.len()
+                ),
+            ));
         }
         if let Some((kv, n)) = known {
             if kv.len() != k * row || n > t {
-                return Err(InferError::InvalidInput(format!(
-                    "run_window: {} known values, {n} known frames",
-                    kv.len()
-                )));
+                return Err(InferError::invalid(
+                    "run_window",
+                    format!("{} known values, {n} known frames for K={k}, T={t}, F={f}", kv.len()),
+                ));
             }
         }
         let pc = if self.use_pc { cond.pc } else { None };
@@ -367,11 +389,13 @@ impl Engine {
             }
         }
     }
+    }
 }
 
+internal! {
 /// The per-sample random generators of a seed: sample k uses ChaCha8 stream k of `seed`, so a
 /// sample's draws do not depend on K.
-pub fn sample_rngs(seed: u64, samples: usize) -> Vec<ChaCha8Rng> {
+fn sample_rngs(seed: u64, samples: usize) -> Vec<ChaCha8Rng> {
     (0..samples)
         .map(|k| {
             let mut r = ChaCha8Rng::seed_from_u64(seed);
@@ -379,6 +403,7 @@ pub fn sample_rngs(seed: u64, samples: usize) -> Vec<ChaCha8Rng> {
             r
         })
         .collect()
+}
 }
 
 fn fill_normal(r: &mut ChaCha8Rng, out: &mut [f32]) {
@@ -390,7 +415,7 @@ fn fill_normal(r: &mut ChaCha8Rng, out: &mut [f32]) {
 /// Rewrites the root's 6D of `frames` rows (`F` values each) from a window whose canonical yaw is
 /// `yaw_from` to one whose yaw is `yaw_to`: `R_root_to = Rz(−yaw_to) · Rz(yaw_from) · R_root_from`
 /// (both 6D columns rotate about Z; the other joints' local rotations do not change).
-pub fn reexpress_root(rows: &mut [f32], motion_dim: usize, yaw_from: f32, yaw_to: f32) {
+pub(crate) fn reexpress_root(rows: &mut [f32], motion_dim: usize, yaw_from: f32, yaw_to: f32) {
     let (s, c) = (yaw_from - yaw_to).sin_cos();
     for r in rows.chunks_exact_mut(motion_dim) {
         for col in [0, 3] {
@@ -401,12 +426,13 @@ pub fn reexpress_root(rows: &mut [f32], motion_dim: usize, yaw_from: f32, yaw_to
     }
 }
 
+internal! {
 /// Decodes one frame of model output (`F` = 6 × J values, root in the canonical frame of a window
 /// with heading `yaw`) into local rotations (root in the world), runs FK with a zero root
 /// translation and stitches the body to the measured head `T_world_head`. `locals` and `globals`
 /// are resized to J.
 #[allow(non_snake_case)]
-pub fn decode_frame(
+fn decode_frame(
     skeleton: &Skeleton,
     offsets: &[Vec3],
     row: &[f32],
@@ -417,7 +443,7 @@ pub fn decode_frame(
 ) -> Result<()> {
     let j = skeleton.len();
     if row.len() != 6 * j {
-        return Err(InferError::InvalidInput(format!("{} motion values for {j} joints", row.len())));
+        return Err(InferError::invalid("decode_frame", format!("{} motion values for {j} joints", row.len())));
     }
     locals.clear();
     for c in row.chunks_exact(6) {
@@ -430,6 +456,7 @@ pub fn decode_frame(
     forward_kinematics_into(skeleton, offsets, locals, Vec3::ZERO, globals)?;
     stitch_to_head(skeleton, offsets, locals, globals, T_world_head)?;
     Ok(())
+}
 }
 
 #[cfg(test)]

@@ -1,7 +1,7 @@
 //! # hmd2-infer
 //!
 //! The inference engine of hmd2: it turns the head trajectory of AR glasses (and the SLAM points
-//! around it) into a full body, with a model package trained by `training/` (DESIGN.md §2.5–2.6).
+//! around it) into a full body, with a model package trained by `training/` (docs/design.md §2.5–2.6).
 //!
 //! - [`package`]: model packages (`manifest.json` + ONNX graphs), validated before use; a
 //!   package that does not match the engine is refused with a message saying what differs.
@@ -33,6 +33,26 @@
 //! are `Clone + Send + Sync`. Each session uses one intra-op thread by default
 //! ([`runtime::SessionConfig`]); offline voxelisation uses rayon's pool.
 
+#![warn(missing_docs)]
+
+/// Declares a function or struct `pub` with the `internals` feature (benches, golden tests and
+/// `hmd2 bench` time the engine's stages one by one) and `pub(crate)` without it, so that the
+/// engine's building blocks are not part of the embedder's API.
+macro_rules! internal {
+    ($(#[$attr:meta])* fn $($rest:tt)*) => {
+        #[cfg(feature = "internals")]
+        $(#[$attr])* pub fn $($rest)*
+        #[cfg(not(feature = "internals"))]
+        $(#[$attr])* pub(crate) fn $($rest)*
+    };
+    ($(#[$attr:meta])* struct $($rest:tt)*) => {
+        #[cfg(feature = "internals")]
+        $(#[$attr])* pub struct $($rest)*
+        #[cfg(not(feature = "internals"))]
+        $(#[$attr])* pub(crate) struct $($rest)*
+    };
+}
+
 pub mod engine;
 pub mod error;
 pub mod npy;
@@ -40,8 +60,14 @@ pub mod package;
 pub mod runtime;
 pub mod sampler;
 pub mod scene;
+#[cfg(feature = "internals")]
 pub mod schedule;
+#[cfg(not(feature = "internals"))]
+pub(crate) mod schedule;
+#[cfg(feature = "internals")]
 pub mod session;
+#[cfg(not(feature = "internals"))]
+pub(crate) mod session;
 pub mod tracker;
 
 pub use engine::{Engine, EngineOptions, Timings};

@@ -37,8 +37,11 @@ pub const PACKAGE_FORMAT_VERSION: u32 = 1;
 /// One input or output of a graph as the manifest declares it (`-1` = dynamic).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TensorSpec {
+    /// The input's or output's name in the graph.
     pub name: String,
+    /// Its shape (`-1` = dynamic).
     pub shape: Vec<i64>,
+    /// Its element type (`float32`, the only one the engine feeds).
     #[serde(default = "float32")]
     pub dtype: String,
 }
@@ -50,26 +53,36 @@ fn float32() -> String {
 /// A graph of the package.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct GraphSpec {
+    /// The ONNX file, relative to the package folder.
     pub file: String,
+    /// The declared inputs.
     pub inputs: Vec<TensorSpec>,
+    /// The declared outputs.
     pub outputs: Vec<TensorSpec>,
 }
 
 /// `manifest.skeleton`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SkeletonSpec {
+    /// The skeleton's name (e.g. `xsens23`).
     pub name: String,
+    /// Joint names, parents before children.
     pub names: Vec<String>,
+    /// Each joint's parent index (−1 for the root).
     pub parents: Vec<i64>,
+    /// Mean bone offsets (m, parent frame) of the training subjects.
     pub mean_offsets: Vec<[f32; 3]>,
+    /// The head frame in the head joint's frame (quaternion x, y, z, w).
     pub head_frame_xyzw: [f32; 4],
 }
 
 /// `manifest.conditions`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 pub struct Conditions {
+    /// The denoiser takes the PC (scene) condition.
     #[serde(default)]
     pub pc: bool,
+    /// The denoiser takes image embeddings.
     #[serde(default)]
     pub image: bool,
 }
@@ -77,9 +90,12 @@ pub struct Conditions {
 /// `manifest.defaults`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Defaults {
+    /// DDIM steps S.
     pub steps: usize,
+    /// DDIM η.
     #[serde(default)]
     pub eta: f64,
+    /// Streaming latency h (frames).
     pub latency: usize,
     /// `"fp32"` (default when absent) or `"int8"` (needs the `denoiser_int8` graph).
     #[serde(default)]
@@ -99,28 +115,38 @@ fn one() -> f32 {
 /// `manifest.schedule`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ScheduleSpec {
+    /// The noise schedule's type (`cosine`).
     #[serde(rename = "type")]
     pub kind: String,
+    /// Training timesteps N.
     pub train_steps: usize,
+    /// The cosine schedule's offset s.
     #[serde(default)]
     pub s: f64,
+    /// How the DDIM timesteps are chosen (informative).
     #[serde(default)]
     pub timesteps: String,
+    /// ᾱ_t for t = 0..N−1.
     pub alphas_cumprod: Vec<f64>,
 }
 
 /// `manifest.golden.ddim`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct GoldenDdim {
+    /// DDIM steps of the golden run.
     pub steps: usize,
+    /// η of the golden run.
     pub eta: f64,
 }
 
 /// `manifest.golden`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct GoldenSpec {
+    /// Golden array name → `.npy` file (relative to the package).
     pub files: BTreeMap<String, String>,
+    /// Largest absolute difference accepted against PyTorch.
     pub tolerance: f64,
+    /// The settings of the golden whole-DDIM run, when there is one.
     #[serde(default)]
     pub ddim: Option<GoldenDdim>,
 }
@@ -128,28 +154,46 @@ pub struct GoldenSpec {
 /// `manifest.json` (fields the engine reads; others are kept in [`Manifest::extra`]).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Manifest {
+    /// [`PACKAGE_FORMAT`].
     pub format: String,
+    /// [`PACKAGE_FORMAT_VERSION`].
     pub format_version: u32,
+    /// The package's name.
     pub name: String,
+    /// The model kind (see [`ModelKind`]).
     pub kind: String,
+    /// Frame rate of the model (60).
     pub fps: f64,
+    /// Window length T (frames).
     pub window: usize,
+    /// Version of the head-feature definition the model was trained with.
     pub feature_version: u32,
+    /// Head-feature width (18).
     pub head_dim: usize,
+    /// PC-feature width P.
     #[serde(default)]
     pub pc_dim: usize,
+    /// Image-embedding width D.
     #[serde(default)]
     pub image_dim: usize,
+    /// Motion values per frame F (6 × joints).
     pub motion_dim: usize,
+    /// The skeleton the model outputs.
     pub skeleton: Option<SkeletonSpec>,
+    /// The ONNX graphs by role (`denoiser`, `denoiser_int8`, `pc_encoder`, `regressor`, …).
     pub graphs: BTreeMap<String, GraphSpec>,
+    /// Which conditions the denoiser takes.
     #[serde(default)]
     pub conditions: Conditions,
+    /// Default sampling settings.
     pub defaults: Defaults,
+    /// The diffusion noise schedule.
     #[serde(default)]
     pub schedule: Option<ScheduleSpec>,
+    /// Golden input/output pairs from PyTorch.
     #[serde(default)]
     pub golden: Option<GoldenSpec>,
+    /// Every other field, kept as it is.
     #[serde(flatten)]
     pub extra: BTreeMap<String, serde_json::Value>,
 }
@@ -169,6 +213,7 @@ pub enum Precision {
     /// The manifest's `defaults.precision` (fp32 when absent).
     #[default]
     Auto,
+    /// `denoiser.onnx` (32-bit floats).
     Fp32,
     /// `denoiser_int8.onnx` (ONNX Runtime dynamic quantisation).
     Int8,
@@ -181,7 +226,7 @@ impl std::str::FromStr for Precision {
             "auto" => Ok(Precision::Auto),
             "fp32" => Ok(Precision::Fp32),
             "int8" => Ok(Precision::Int8),
-            _ => Err(InferError::InvalidInput(format!("precision `{s}`: expected auto, fp32 or int8"))),
+            _ => Err(InferError::invalid("precision", format!("`{s}`: expected auto, fp32 or int8"))),
         }
     }
 }
@@ -189,8 +234,11 @@ impl std::str::FromStr for Precision {
 /// A validated model package.
 #[derive(Debug, Clone)]
 pub struct ModelPackage {
+    /// The package folder.
     pub dir: PathBuf,
+    /// Its manifest.
     pub manifest: Manifest,
+    /// The model kind.
     pub kind: ModelKind,
     /// The package's skeleton with its mean offsets and head frame.
     pub skeleton: Skeleton,
@@ -343,14 +391,17 @@ impl ModelPackage {
             .ok_or_else(|| InferError::package(&self.dir, format!("no `{graph}` graph in the manifest")))
     }
 
+    /// Window length T (frames).
     pub fn window(&self) -> usize {
         self.manifest.window
     }
 
+    /// Motion values per frame F.
     pub fn motion_dim(&self) -> usize {
         self.manifest.motion_dim
     }
 
+    /// PC-feature width P the denoiser takes (0 without the PC condition).
     pub fn pc_dim(&self) -> usize {
         if self.kind == ModelKind::Diffusion && self.manifest.conditions.pc {
             self.manifest.pc_dim
@@ -359,6 +410,7 @@ impl ModelPackage {
         }
     }
 
+    /// Image-embedding width D the denoiser takes (0 without the image condition).
     pub fn image_dim(&self) -> usize {
         if self.kind == ModelKind::Diffusion && self.manifest.conditions.image {
             self.manifest.image_dim
@@ -367,6 +419,7 @@ impl ModelPackage {
         }
     }
 
+    /// Whether the package ships the int8 denoiser.
     pub fn has_int8(&self) -> bool {
         self.manifest.graphs.contains_key("denoiser_int8")
     }
@@ -490,12 +543,10 @@ fn expect_graph(
 pub fn skeleton_from_spec(spec: &SkeletonSpec) -> Result<Skeleton> {
     let n = spec.names.len();
     if spec.parents.len() != n || spec.mean_offsets.len() != n {
-        return Err(InferError::InvalidInput(format!(
-            "{} names, {} parents, {} mean_offsets",
-            n,
-            spec.parents.len(),
-            spec.mean_offsets.len()
-        )));
+        return Err(InferError::invalid(
+            "manifest skeleton",
+            format!("{} names, {} parents, {} mean_offsets", n, spec.parents.len(), spec.mean_offsets.len()),
+        ));
     }
     let joints = (0..n)
         .map(|i| Joint {
@@ -507,10 +558,10 @@ pub fn skeleton_from_spec(spec: &SkeletonSpec) -> Result<Skeleton> {
     let [x, y, z, w] = spec.head_frame_xyzw;
     let q = Quat::from_xyzw(x, y, z, w);
     if !q.is_finite() || (q.length() - 1.0).abs() > 1e-3 {
-        return Err(InferError::InvalidInput(format!(
-            "head_frame_xyzw {:?} is not a unit quaternion",
-            spec.head_frame_xyzw
-        )));
+        return Err(InferError::invalid(
+            "manifest skeleton",
+            format!("head_frame_xyzw {:?} is not a unit quaternion", spec.head_frame_xyzw),
+        ));
     }
     Ok(Skeleton::new(spec.name.clone(), joints, q.normalize())?)
 }
@@ -534,25 +585,27 @@ pub fn subject_offsets(skeleton: &Skeleton, calibration: Option<&Path>) -> Resul
     }
     let text = std::fs::read_to_string(path).map_err(InferError::io(path))?;
     let c: Calib = serde_json::from_str(&text)
-        .map_err(|e| InferError::InvalidInput(format!("{}: not a calibration file: {e}", path.display())))?;
+        .map_err(|e| InferError::invalid_file(path, format!("not a calibration file: {e}")))?;
     for (name, o) in &c.offsets {
         let j = skeleton.index_of(name).ok_or_else(|| {
-            InferError::InvalidInput(format!(
-                "{}: joint `{name}` is not in skeleton `{}` (joints: {})",
-                path.display(),
-                skeleton.name,
-                skeleton.joints.iter().map(|j| j.name.as_str()).collect::<Vec<_>>().join(", ")
-            ))
+            InferError::invalid_file(
+                path,
+                format!(
+                    "joint `{name}` is not in skeleton `{}` (joints: {})",
+                    skeleton.name,
+                    skeleton.joints.iter().map(|j| j.name.as_str()).collect::<Vec<_>>().join(", ")
+                ),
+            )
         })?;
         let v = Vec3::from_array(*o);
         if !v.is_finite() {
-            return Err(InferError::InvalidInput(format!("{}: offset of `{name}` is not finite", path.display())));
+            return Err(InferError::invalid_file(path, format!("offset of `{name}` is not finite")));
         }
         offsets[j] = v;
     }
     if let Some(s) = c.scale {
         if !(s.is_finite() && s > 0.0) {
-            return Err(InferError::InvalidInput(format!("{}: scale {s} is not positive", path.display())));
+            return Err(InferError::invalid_file(path, format!("scale {s} is not positive")));
         }
         offsets.iter_mut().for_each(|o| *o *= s);
     }

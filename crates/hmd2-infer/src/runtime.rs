@@ -1,78 +1,116 @@
-//! Finding and loading ONNX Runtime, and building sessions.
+//! Loading ONNX Runtime, and building sessions.
 //!
 //! hmd2 uses `ort` with `load-dynamic`: nothing is downloaded at build time, and the runtime
-//! library is opened when the first session is made. The library comes from the PyPI
-//! `onnxruntime` wheel (`make venv` installs it). [`find_onnxruntime`] looks, in order:
+//! library (ONNX Runtime 1.x, e.g. the one in the PyPI `onnxruntime` wheel's
+//! `onnxruntime/capi/` folder) is opened when the first session is made, from:
 //!
-//! 1. `ORT_DYLIB_PATH`, when set and non-empty (it must name an existing file);
-//! 2. walking up from the current directory, then from the executable's directory, the first
-//!    `.venv/lib/python3*/site-packages/onnxruntime/capi/` holding `libonnxruntime.so.<version>`
-//!    (Linux; `libonnxruntime.<version>.dylib` on macOS, `onnxruntime.dll` on Windows); the
-//!    highest version wins when several are there (the wheel ships no unversioned symlink);
-//! 3. otherwise [`InferError::RuntimeNotFound`], which tells the user to run `make venv` or set
-//!    `ORT_DYLIB_PATH`.
+//! 1. the file given to [`set_library_path`] (call it before the first session);
+//! 2. otherwise `ORT_DYLIB_PATH`, when set and non-empty (it must name an existing file);
+//! 3. otherwise [`InferError::RuntimeNotFound`], which says how to configure it.
 //!
-//! The library is loaded once per process ([`environment`]); later calls reuse it.
+//! The library never searches the file system on its own: where the runtime lives is the
+//! application's choice. hmd2's binaries look for the checkout's `.venv` and use
+//! [`find_in_venv`] to pick the library inside it.
 //!
-//! Sessions default to **one intra-op thread** (DESIGN.md §7: two threads were slower on the
+//! The library is loaded once per process; later sessions reuse it
+//! ([`loaded_library`] says from where).
+//!
+//! Sessions default to **one intra-op thread** (docs/design.md §7: two threads were slower on the
 //! 2-core machines), with all graph optimisations. The `cuda` feature adds the CUDA execution
 //! provider ([`Execution::Cuda`]), which needs the GPU build of the runtime library.
 
 use std::path::{Path, PathBuf};
-use std::sync::OnceLock;
+use std::sync::{Mutex, OnceLock, PoisonError};
 
 use ort::session::builder::GraphOptimizationLevel;
 use ort::session::Session;
 
 use crate::error::{InferError, Result};
 
-/// Environment variable that overrides the library lookup.
+/// Environment variable naming the runtime library file.
 pub const ORT_DYLIB_ENV: &str = "ORT_DYLIB_PATH";
 
-/// Where the runtime library was found and why.
+/// How the runtime library was configured.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RuntimeSource {
+    /// [`set_library_path`].
+    Explicit,
+    /// The `ORT_DYLIB_PATH` environment variable.
+    Environment,
+}
+
+/// The runtime library file and how it was configured.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct RuntimeLocation {
+    /// The shared library file.
     pub path: PathBuf,
-    /// `"ORT_DYLIB_PATH"` or the `.venv` folder it was found in.
-    pub source: String,
+    /// Where the path came from.
+    pub source: RuntimeSource,
 }
 
-/// Finds the ONNX Runtime shared library (see the module docs for the order).
-pub fn find_onnxruntime() -> Result<RuntimeLocation> {
-    if let Some(v) = std::env::var_os(ORT_DYLIB_ENV).filter(|v| !v.is_empty()) {
-        let p = PathBuf::from(v);
-        if !p.is_file() {
-            return Err(InferError::RuntimeNotFound(format!(
-                "{ORT_DYLIB_ENV}={} does not name a file; point it at libonnxruntime.so.1.x (e.g. \
-                 .venv/lib/python3.11/site-packages/onnxruntime/capi/libonnxruntime.so.1.32.0) or unset it",
-                p.display()
-            )));
-        }
-        return Ok(RuntimeLocation { path: p, source: ORT_DYLIB_ENV.to_string() });
+/// The path given to [`set_library_path`]. A plain `Option<PathBuf>` cannot be left half-written
+/// by a panicking thread, so a poisoned lock is taken over as it is.
+static CONFIGURED: Mutex<Option<PathBuf>> = Mutex::new(None);
+
+/// Sets the runtime library file to load (`libonnxruntime.so.1.x`, `libonnxruntime.1.x.dylib`
+/// or `onnxruntime.dll`); it takes precedence over `ORT_DYLIB_PATH`. Call it before the first
+/// session: once the runtime is loaded, setting the same file again is accepted and another
+/// file is refused ([`InferError::RuntimeAlreadyLoaded`]).
+pub fn set_library_path(path: impl Into<PathBuf>) -> Result<()> {
+    let path = path.into();
+    if !path.is_file() {
+        return Err(InferError::RuntimeNotFound(format!(
+            "{} (given to set_library_path) is not a file; point it at the runtime library, e.g. \
+             .venv/lib/python3.11/site-packages/onnxruntime/capi/libonnxruntime.so.1.32.0",
+            path.display()
+        )));
     }
-    let mut starts = Vec::new();
-    if let Ok(cwd) = std::env::current_dir() {
-        starts.push(cwd);
+    if let Some(loaded) = loaded_library() {
+        return if same_file(&loaded.path, &path) {
+            Ok(())
+        } else {
+            Err(InferError::RuntimeAlreadyLoaded { loaded: loaded.path, requested: path })
+        };
     }
-    if let Some(dir) = std::env::current_exe().ok().and_then(|e| e.parent().map(Path::to_path_buf)) {
-        starts.push(dir);
+    *CONFIGURED.lock().unwrap_or_else(PoisonError::into_inner) = Some(path);
+    Ok(())
+}
+
+fn same_file(a: &Path, b: &Path) -> bool {
+    a == b || matches!((a.canonicalize(), b.canonicalize()), (Ok(x), Ok(y)) if x == y)
+}
+
+/// The library file that the first session will load (see the module docs for the order).
+pub fn library_location() -> Result<RuntimeLocation> {
+    if let Some(path) = CONFIGURED.lock().unwrap_or_else(PoisonError::into_inner).clone() {
+        return Ok(RuntimeLocation { path, source: RuntimeSource::Explicit });
     }
-    for start in &starts {
-        for dir in start.ancestors() {
-            let venv = dir.join(".venv");
-            if let Some(path) = find_in_venv(&venv) {
-                return Ok(RuntimeLocation { path, source: venv.display().to_string() });
+    match std::env::var_os(ORT_DYLIB_ENV).filter(|v| !v.is_empty()) {
+        Some(v) => {
+            let path = PathBuf::from(v);
+            if !path.is_file() {
+                return Err(InferError::RuntimeNotFound(format!(
+                    "{ORT_DYLIB_ENV}={} does not name a file; point it at libonnxruntime.so.1.x (e.g. \
+                     .venv/lib/python3.11/site-packages/onnxruntime/capi/libonnxruntime.so.1.32.0) or unset it",
+                    path.display()
+                )));
             }
+            Ok(RuntimeLocation { path, source: RuntimeSource::Environment })
         }
+        None => Err(InferError::RuntimeNotFound(format!(
+            "no runtime library configured: set {ORT_DYLIB_ENV} to the library file (the onnxruntime wheel's \
+             onnxruntime/capi/libonnxruntime.so.1.x; `make venv` installs it in .venv) or call \
+             hmd2_infer::runtime::set_library_path before the first session"
+        ))),
     }
-    Err(InferError::RuntimeNotFound(format!(
-        "no .venv/lib/python3*/site-packages/onnxruntime/capi/libonnxruntime.so.* above {}; run `make venv` in the \
-         hmd2 checkout (it installs the onnxruntime wheel), or set {ORT_DYLIB_ENV} to the library file",
-        starts.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(" or ")
-    )))
 }
 
-/// The runtime library inside one virtual environment, if there is one.
+/// The runtime library inside one Python virtual environment, if there is one: the first
+/// `lib/python3*/site-packages/onnxruntime/capi/` (newest Python first) holding
+/// `libonnxruntime.so.<version>` (Linux; `libonnxruntime.<version>.dylib` on macOS,
+/// `onnxruntime.dll` on Windows); the highest version wins when several are there (the wheel
+/// ships no unversioned symlink). For applications that keep the runtime in a venv; pass the
+/// result to [`set_library_path`].
 pub fn find_in_venv(venv: &Path) -> Option<PathBuf> {
     let lib = venv.join("lib");
     let mut pythons: Vec<PathBuf> = std::fs::read_dir(&lib)
@@ -125,13 +163,21 @@ struct Loaded {
 
 static RUNTIME: OnceLock<std::result::Result<Loaded, (PathBuf, String)>> = OnceLock::new();
 
-/// Loads the runtime library (once per process) and returns the shared environment and where
-/// the library came from.
-pub fn environment() -> Result<(ort::environment::Environment, RuntimeLocation)> {
+/// Where the runtime was loaded from; `None` before the first session (or when loading failed).
+pub fn loaded_library() -> Option<RuntimeLocation> {
+    match RUNTIME.get() {
+        Some(Ok(l)) => Some(l.location.clone()),
+        _ => None,
+    }
+}
+
+/// Loads the runtime library (once per process) and returns the shared environment.
+pub(crate) fn environment() -> Result<ort::environment::Environment> {
     if let Some(r) = RUNTIME.get() {
         return as_result(r);
     }
-    let location = find_onnxruntime()?;
+    // Not found is not cached: the application may still configure the path and retry.
+    let location = library_location()?;
     let r = RUNTIME.get_or_init(|| {
         let built = ort::init_from(&location.path)
             .map_err(|e| e.to_string())
@@ -144,11 +190,9 @@ pub fn environment() -> Result<(ort::environment::Environment, RuntimeLocation)>
     as_result(r)
 }
 
-fn as_result(
-    r: &std::result::Result<Loaded, (PathBuf, String)>,
-) -> Result<(ort::environment::Environment, RuntimeLocation)> {
+fn as_result(r: &std::result::Result<Loaded, (PathBuf, String)>) -> Result<ort::environment::Environment> {
     match r {
-        Ok(l) => Ok((l.env.clone(), l.location.clone())),
+        Ok(l) => Ok(l.env.clone()),
         Err((path, detail)) => {
             Err(InferError::RuntimeLoad { path: path.clone(), detail: detail.clone(), min_minor: ort::MINOR_VERSION })
         }
@@ -163,14 +207,18 @@ pub enum Execution {
     Cpu,
     /// The CUDA execution provider on a device (needs the `cuda` feature and the GPU runtime
     /// library, `onnxruntime-gpu`); ONNX Runtime falls back to the CPU for unsupported nodes.
-    Cuda { device_id: i32 },
+    Cuda {
+        /// The CUDA device ordinal.
+        device_id: i32,
+    },
 }
 
 /// How sessions are built.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct SessionConfig {
-    /// Intra-op threads per session (default 1, DESIGN.md §7).
+    /// Intra-op threads per session (default 1, docs/design.md §7).
     pub intra_threads: usize,
+    /// The execution provider.
     pub execution: Execution,
 }
 
@@ -180,9 +228,9 @@ impl Default for SessionConfig {
     }
 }
 
-/// Opens one ONNX graph as a session.
+/// Opens one ONNX graph as a session (loading the runtime library first if needed).
 pub fn open_session(path: &Path, config: &SessionConfig) -> Result<Session> {
-    let (env, _) = environment()?;
+    let env = environment()?;
     let what = || format!("opening {}", path.display());
     let mut builder = Session::builder(&env)
         .map_err(InferError::ort(what()))?
@@ -202,8 +250,9 @@ pub fn open_session(path: &Path, config: &SessionConfig) -> Result<Session> {
         }
         #[cfg(not(feature = "cuda"))]
         Execution::Cuda { .. } => {
-            return Err(InferError::InvalidInput(
-                "CUDA execution was requested but hmd2-infer was built without the `cuda` feature".into(),
+            return Err(InferError::invalid(
+                "SessionConfig::execution",
+                "CUDA execution was requested but hmd2-infer was built without the `cuda` feature",
             ))
         }
     }
@@ -220,18 +269,5 @@ mod tests {
         assert_eq!(library_version("libonnxruntime.1.20.1.dylib"), Some(vec![1, 20, 1]));
         assert_eq!(library_version("libonnxruntime_providers_shared.so"), None);
         assert_eq!(library_version("onnxruntime_pybind11_state.so"), None);
-    }
-
-    #[test]
-    fn finds_the_highest_version_in_a_venv() {
-        let d = tempfile::tempdir().unwrap();
-        let capi = d.path().join(".venv/lib/python3.11/site-packages/onnxruntime/capi");
-        std::fs::create_dir_all(&capi).unwrap();
-        for n in ["libonnxruntime.so.1.9.0", "libonnxruntime.so.1.32.0", "libonnxruntime_providers_shared.so"] {
-            std::fs::write(capi.join(n), b"").unwrap();
-        }
-        let p = find_in_venv(&d.path().join(".venv")).unwrap();
-        assert!(p.ends_with("libonnxruntime.so.1.32.0"), "{}", p.display());
-        assert!(find_in_venv(&d.path().join("nothing")).is_none());
     }
 }

@@ -1,4 +1,4 @@
-//! Autoregressive inpainting with latency h (DESIGN.md §2.5), shared by the offline sampler
+//! Autoregressive inpainting with latency h (docs/design.md §2.5), shared by the offline sampler
 //! ([`sample_sequence`]) and the streaming tracker ([`crate::tracker`]): both feed 60 Hz frames
 //! into the same state machine, so for the same frames, points and seed they produce the same
 //! motion.
@@ -52,7 +52,7 @@ pub const DEFAULT_OFFLINE_LATENCY: usize = 180;
 /// The latency actually used for a requested h and window T (see the module docs).
 pub fn effective_latency(requested: usize, window: usize) -> Result<usize> {
     if requested == 0 {
-        return Err(InferError::InvalidInput("latency h must be at least 1 frame".into()));
+        return Err(InferError::invalid("latency h", "must be at least 1 frame"));
     }
     Ok(if requested > window { (window * 3 / 4).max(1) } else { requested })
 }
@@ -114,7 +114,9 @@ pub(crate) struct Autoregressor {
 /// Sizes of the buffers an [`Autoregressor`] holds (for memory checks).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct BufferSizes {
+    /// Head poses buffered.
     pub frames: usize,
+    /// PC-feature and image-embedding values buffered.
     pub floats: usize,
 }
 
@@ -204,11 +206,10 @@ impl Autoregressor {
                     self.pc_known.push(true);
                 }
                 Some(v) => {
-                    return Err(InferError::InvalidInput(format!(
-                        "PC feature of {} values, expected {}",
-                        v.len(),
-                        self.p
-                    )))
+                    return Err(InferError::invalid(
+                        "PC feature",
+                        format!("{} values, the package expects {}", v.len(), self.p),
+                    ))
                 }
                 None => {
                     self.pc.resize(self.pc.len() + self.p, 0.0);
@@ -223,11 +224,10 @@ impl Autoregressor {
                     self.image_known.push(true);
                 }
                 Some(v) => {
-                    return Err(InferError::InvalidInput(format!(
-                        "image embedding of {} values, the package expects {}",
-                        v.len(),
-                        self.d
-                    )))
+                    return Err(InferError::invalid(
+                        "image embedding",
+                        format!("{} values, the package expects {}", v.len(), self.d),
+                    ))
                 }
                 None => {
                     self.image.resize(self.image.len() + self.d, 0.0);
@@ -238,6 +238,12 @@ impl Autoregressor {
         self.poses.push(T_world_head);
         self.total += 1;
         Ok(())
+    }
+
+    /// Frames still to push before the next window can run (0: [`Self::ready`]).
+    pub(crate) fn frames_until_ready(&self) -> usize {
+        let need = if self.started { self.next_start + self.t } else { self.t };
+        need.saturating_sub(self.total)
     }
 
     pub(crate) fn ready(&self) -> bool {
@@ -319,8 +325,8 @@ impl Autoregressor {
     {
         let (t, f, p, d) = (self.t, self.f, self.p, self.d);
         if start < self.base || start + n_real > self.base + self.poses.len() || n_real == 0 {
-            return Err(InferError::InvalidInput(format!(
-                "internal: window [{start}, {}) outside the buffered frames [{}, {})",
+            return Err(InferError::internal(format!(
+                "window [{start}, {}) outside the buffered frames [{}, {})",
                 start + n_real,
                 self.base,
                 self.base + self.poses.len()
@@ -332,7 +338,7 @@ impl Autoregressor {
         let last = self.win_poses[n_real - 1];
         self.win_poses.resize(t, last);
         let frame = head_features_into(&self.win_poses, hmd2_core::ENGINE_FPS as f32, &mut self.head)
-            .ok_or_else(|| InferError::InvalidInput("empty window".into()))?;
+            .ok_or_else(|| InferError::internal("head features of an empty window"))?;
         let pc_ok = p > 0 && self.pc_known[off..off + n_real].iter().all(|&k| k);
         if pc_ok {
             self.win_pc.clear();
@@ -441,6 +447,7 @@ pub struct OfflineInput<'a> {
 pub struct OfflineOptions {
     /// Requested latency h (clamped by [`effective_latency`]).
     pub latency: usize,
+    /// Seed of the samples' noise (sample k uses ChaCha8 stream k of it).
     pub seed: u64,
     /// Lift feet below the floor onto it ([`hmd2_core::contact`]), the floor found in the points
     /// ([`hmd2_core::contact::floor_from_points`]). Only where the PC condition is used: a model
@@ -467,34 +474,18 @@ pub struct OfflineOutput {
     /// The floor found in the points and the feet lifted onto it, with
     /// [`OfflineOptions::floor_contact`].
     pub floor: Option<(f32, hmd2_core::contact::ContactStats)>,
+    /// Time spent per stage in this call (the PC feature thread's included).
     pub timings: Timings,
 }
 
 /// Frames voxelised and encoded per batch offline.
 const PC_CHUNK: usize = 512;
 
-/// PC features of every frame (`N × P`): voxel grids of the scene around each head, then the
-/// package's PC encoder.
-#[allow(non_snake_case)]
-pub fn pc_features_for(engine: &mut Engine, T_world_head: &[Iso3], points: &[Vec3]) -> Result<Vec<f32>> {
-    let index = hmd2_voxel::SceneIndex::new(points)?;
-    let mut out = Vec::with_capacity(T_world_head.len() * engine.pc_dim());
-    let mut chunk = Vec::new();
-    for poses in T_world_head.chunks(PC_CHUNK) {
-        let t0 = Instant::now();
-        let vox = index.voxelize_batch(poses)?;
-        engine.timings_mut().voxels += t0.elapsed();
-        engine.encode_pc(&vox, &mut chunk)?;
-        out.extend_from_slice(&chunk);
-    }
-    Ok(out)
-}
-
 /// Samples the body for a whole sequence (see the module docs for the windowing).
 /// `progress(frames_done, frames_total)` is called after each window.
 ///
 /// The PC features (voxel grids + encoder) are computed on a second thread with its own
-/// PC-encoder session, overlapping the denoiser (DESIGN.md §7: the second core runs the
+/// PC-encoder session, overlapping the denoiser (docs/design.md §7: the second core runs the
 /// pipeline); [`sample_sequence_single_thread`] does the same work inline, with identical results.
 pub fn sample_sequence(
     engine: &mut Engine,
@@ -525,17 +516,17 @@ fn sample_sequence_impl(
 ) -> Result<OfflineOutput> {
     let n = input.T_world_head.len();
     if n == 0 {
-        return Err(InferError::InvalidInput("the sequence has no frames".into()));
+        return Err(InferError::invalid("OfflineInput::T_world_head", "the sequence has no frames"));
     }
     if let Some(i) = input.T_world_head.iter().position(|p| !p.is_finite()) {
-        return Err(InferError::InvalidInput(format!("head pose of frame {i} is not finite")));
+        return Err(InferError::invalid("OfflineInput::T_world_head", format!("head pose of frame {i} is not finite")));
     }
     let skeleton = engine.skeleton().clone();
     let j = skeleton.len();
     let offsets: Vec<Vec3> = match input.offsets {
         Some(o) if o.len() == j => o.to_vec(),
         Some(o) => {
-            return Err(InferError::InvalidInput(format!("{} bone offsets for {j} joints", o.len())));
+            return Err(InferError::invalid("OfflineInput::offsets", format!("{} bone offsets for {j} joints", o.len())));
         }
         None => skeleton.rest_offsets(),
     };
@@ -543,10 +534,10 @@ fn sample_sequence_impl(
     let image = match input.image {
         Some((v, dim)) if d > 0 => {
             if dim != d || v.len() != n * d {
-                return Err(InferError::InvalidInput(format!(
-                    "image embeddings: {} values of width {dim} for {n} frames; the package expects width {d}",
-                    v.len()
-                )));
+                return Err(InferError::invalid(
+                    "OfflineInput::image",
+                    format!("{} values of width {dim} for {n} frames; the package expects width {d}", v.len()),
+                ));
             }
             Some(v)
         }
@@ -569,33 +560,28 @@ fn sample_sequence_impl(
     let config = engine.session_config();
     let mut pc_times = (std::time::Duration::ZERO, std::time::Duration::ZERO);
     std::thread::scope(|scope| -> Result<()> {
-        // PC features chunk by chunk, on a worker thread or inline.
-        let (tx, rx) = std::sync::mpsc::sync_channel::<Result<Vec<f32>>>(2);
-        let worker = match points {
+        // PC features chunk by chunk, on a worker thread or inline. The worker stops at its
+        // first error and drops its sender; the error itself comes back through `join`.
+        let (tx, rx) = std::sync::mpsc::sync_channel::<Vec<f32>>(2);
+        let mut worker = match points {
             Some(pts) if pipeline_pc && n > PC_CHUNK => Some(scope.spawn(move || {
-                let run = || -> Result<(std::time::Duration, std::time::Duration)> {
-                    let mut enc = crate::session::PcEncoderSession::new(&package, &config)?;
-                    let index = hmd2_voxel::SceneIndex::new(pts)?;
-                    let (mut tv, mut te) = (std::time::Duration::ZERO, std::time::Duration::ZERO);
-                    for chunk in poses.chunks(PC_CHUNK) {
-                        let t0 = Instant::now();
-                        let vox = index.voxelize_batch(chunk)?;
-                        tv += t0.elapsed();
-                        let t0 = Instant::now();
-                        let mut feat = Vec::new();
-                        enc.encode_into(&vox, &mut feat)?;
-                        te += t0.elapsed();
-                        if tx.send(Ok(feat)).is_err() {
-                            break;
-                        }
+                let mut enc = crate::session::PcEncoderSession::new(&package, &config)?;
+                let index = hmd2_voxel::SceneIndex::new(pts)?;
+                let (mut tv, mut te) = (std::time::Duration::ZERO, std::time::Duration::ZERO);
+                for chunk in poses.chunks(PC_CHUNK) {
+                    let t0 = Instant::now();
+                    let vox = index.voxelize_batch(chunk)?;
+                    tv += t0.elapsed();
+                    let t0 = Instant::now();
+                    let mut feat = Vec::new();
+                    enc.encode_into(&vox, &mut feat)?;
+                    te += t0.elapsed();
+                    if tx.send(feat).is_err() {
+                        // The sampler stopped (its own error); nothing more to compute.
+                        break;
                     }
-                    Ok((tv, te))
-                };
-                let r = run();
-                if let Err(e) = &r {
-                    let _ = tx.send(Err(InferError::InvalidInput(format!("PC features: {e}"))));
                 }
-                r
+                Ok((tv, te))
             })),
             _ => {
                 drop(tx);
@@ -619,9 +605,10 @@ fn sample_sequence_impl(
                         engine.encode_pc(&vox, &mut f)?;
                         f
                     }
-                    None => {
-                        rx.recv().map_err(|_| InferError::InvalidInput("the PC feature thread stopped".into()))??
-                    }
+                    None => match rx.recv() {
+                        Ok(f) => f,
+                        Err(_) => return Err(worker_failure(worker.take())),
+                    },
                 };
             }
             let r = i % PC_CHUNK;
@@ -636,7 +623,7 @@ fn sample_sequence_impl(
         ar.flush(engine, &offsets, &mut emit)?;
         drop(rx);
         if let Some(w) = worker {
-            pc_times = w.join().map_err(|_| InferError::InvalidInput("the PC feature thread panicked".into()))??;
+            pc_times = join_worker(w)?;
         }
         Ok(())
     })?;
@@ -677,4 +664,32 @@ fn sample_sequence_impl(
             frames_out: after.frames_out - before.frames_out,
         },
     })
+}
+
+type PcTimes = (std::time::Duration, std::time::Duration);
+
+/// The result of the PC feature thread: its own error as [`InferError::Worker`], a panic as
+/// [`InferError::WorkerPanicked`].
+fn join_worker(w: std::thread::ScopedJoinHandle<'_, Result<PcTimes>>) -> Result<PcTimes> {
+    match w.join() {
+        Ok(Ok(times)) => Ok(times),
+        Ok(Err(e)) => Err(InferError::Worker { source: Box::new(e) }),
+        Err(panic) => {
+            let msg = panic
+                .downcast_ref::<&str>()
+                .map(|s| s.to_string())
+                .or_else(|| panic.downcast_ref::<String>().cloned())
+                .unwrap_or_else(|| "no message".into());
+            Err(InferError::WorkerPanicked(msg))
+        }
+    }
+}
+
+/// Why the PC feature thread stopped sending before the last chunk.
+fn worker_failure(w: Option<std::thread::ScopedJoinHandle<'_, Result<PcTimes>>>) -> InferError {
+    match w.map(join_worker) {
+        Some(Err(e)) => e,
+        Some(Ok(_)) => InferError::internal("the PC feature thread finished before sending every chunk"),
+        None => InferError::internal("PC features expected from a worker thread that was not started"),
+    }
 }

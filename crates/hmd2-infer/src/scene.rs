@@ -1,7 +1,7 @@
 //! The live scene of the streaming tracker: SLAM points that arrive over time.
 //!
 //! A live session has no full point cloud at the start. Points are added as they come
-//! ([`LiveScene::add_points`]), deduplicated on a grid (default 1 cm: at most 0.87 cm of distance
+//! ([`crate::Tracker::add_points`]), deduplicated on a grid (default 1 cm: at most 0.87 cm of distance
 //! error in grids whose values span 0–10 cm), and capped in number (the points farthest from the
 //! head are evicted first), so memory stays bounded over hours. The voxel index
 //! ([`hmd2_voxel::SceneIndex`]) is rebuilt from the points within `index_radius_m` of the head
@@ -39,9 +39,9 @@ impl Default for SceneConfig {
     }
 }
 
-/// Points that grow over time, and the index built from them.
+/// Points that grow over time, and the index built from them (the tracker's; see the module docs).
 #[derive(Debug)]
-pub struct LiveScene {
+pub(crate) struct LiveScene {
     config: SceneConfig,
     points: Vec<Vec3>,
     cells: HashSet<[i32; 3]>,
@@ -51,7 +51,6 @@ pub struct LiveScene {
     pending: usize,
     frames_since_rebuild: u32,
     rebuilds: u64,
-    evicted: u64,
     scratch: Vec<Vec3>,
 }
 
@@ -67,7 +66,6 @@ impl LiveScene {
             pending: 0,
             frames_since_rebuild: 0,
             rebuilds: 0,
-            evicted: 0,
             scratch: Vec::new(),
         }
     }
@@ -102,7 +100,6 @@ impl LiveScene {
         let keep = self.config.max_points * 9 / 10;
         let d2 = |p: &Vec3| ((p.x - head.x).powi(2) + (p.y - head.y).powi(2)) as f64;
         self.points.select_nth_unstable_by(keep, |a, b| d2(a).total_cmp(&d2(b)));
-        self.evicted += (self.points.len() - keep) as u64;
         self.points.truncate(keep);
         if let Some(c) = self.config.dedup_cell_m {
             self.cells.clear();
@@ -122,21 +119,14 @@ impl LiveScene {
         self.pending = 0;
     }
 
+    /// Points held.
     pub fn len(&self) -> usize {
         self.points.len()
-    }
-
-    pub fn is_empty(&self) -> bool {
-        self.points.is_empty()
     }
 
     /// Index rebuilds so far.
     pub fn rebuilds(&self) -> u64 {
         self.rebuilds
-    }
-
-    pub fn evicted(&self) -> u64 {
-        self.evicted
     }
 
     /// Rebuilds the index if needed for a head at `head` (see the module docs).

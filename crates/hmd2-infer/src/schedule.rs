@@ -13,14 +13,18 @@
 //! and at the last step `x = x̂0`. The network predicts x̂0 (EDGE); inpainting replaces x̂0 of the
 //! known frames before the update (see [`crate::sampler`]).
 
+// Without the `internals` feature some of these helpers serve only the golden tests and benches.
+#![cfg_attr(not(feature = "internals"), allow(dead_code))]
+
 use crate::error::{InferError, Result};
 
 /// The S descending timesteps `round(linspace(N−1, 0, S))`, as numpy computes them.
 pub fn ddim_timesteps(n_train: usize, steps: usize) -> Result<Vec<usize>> {
     if n_train == 0 || steps == 0 || steps > n_train {
-        return Err(InferError::InvalidInput(format!(
-            "DDIM steps must be in 1..={n_train} (the schedule's train_steps), got {steps}"
-        )));
+        return Err(InferError::invalid(
+            "DDIM steps",
+            format!("must be in 1..={n_train} (the schedule's train_steps), got {steps}"),
+        ));
     }
     if steps == 1 {
         return Ok(vec![n_train - 1]);
@@ -38,9 +42,11 @@ pub fn ddim_timesteps(n_train: usize, steps: usize) -> Result<Vec<usize>> {
 pub struct StepCoefficients {
     /// The timestep passed to the denoiser.
     pub t: usize,
+    /// ᾱ of this timestep.
     pub alpha_t: f64,
     /// ᾱ of the next (smaller) timestep; `None` at the last step.
     pub alpha_prev: Option<f64>,
+    /// The step's noise scale σ (0 with η = 0).
     pub sigma: f64,
     sqrt_a_t: f32,
     sqrt_1m_a_t: f32,
@@ -60,7 +66,7 @@ impl DdimSchedule {
     /// `alphas_cumprod` from the manifest, `steps` S ≥ 1, `eta` η ≥ 0 (0 = deterministic).
     pub fn new(alphas_cumprod: &[f64], steps: usize, eta: f64) -> Result<Self> {
         if !(eta.is_finite() && eta >= 0.0) {
-            return Err(InferError::InvalidInput(format!("eta {eta} must be ≥ 0")));
+            return Err(InferError::invalid("DDIM eta", format!("{eta} must be finite and ≥ 0")));
         }
         let ts = ddim_timesteps(alphas_cumprod.len(), steps)?;
         let coeffs = ts
@@ -91,18 +97,22 @@ impl DdimSchedule {
         Ok(Self { alphas_cumprod: alphas_cumprod.to_vec(), eta, steps: coeffs })
     }
 
+    /// Steps S.
     pub fn len(&self) -> usize {
         self.steps.len()
     }
 
+    /// Whether there is no step (never, for a schedule made by [`Self::new`]).
     pub fn is_empty(&self) -> bool {
         self.steps.is_empty()
     }
 
+    /// η.
     pub fn eta(&self) -> f64 {
         self.eta
     }
 
+    /// ᾱ_t of every training timestep.
     pub fn alphas_cumprod(&self) -> &[f64] {
         &self.alphas_cumprod
     }
@@ -112,6 +122,7 @@ impl DdimSchedule {
         self.steps.iter().map(|s| s.t).collect()
     }
 
+    /// The coefficients of step `i` (0 = the noisiest).
     pub fn step_coefficients(&self, i: usize) -> &StepCoefficients {
         &self.steps[i]
     }

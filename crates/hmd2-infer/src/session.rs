@@ -9,7 +9,8 @@
 //! copies `x0` out of the preallocated, bound output tensor. The engine allocates no tensor or
 //! buffer per step; ONNX Runtime's own per-run bookkeeping (a few small handles) remains.
 
-use std::path::Path;
+// Without the `internals` feature some of these helpers serve only the golden tests and benches.
+#![cfg_attr(not(feature = "internals"), allow(dead_code))]
 
 use ort::memory::Allocator;
 use ort::session::{IoBinding, Session};
@@ -59,7 +60,7 @@ impl DenoiserSession {
     /// Opens `graph` (`denoiser` or `denoiser_int8`) of a diffusion package for batch size `batch`.
     pub fn new(package: &ModelPackage, graph: &'static str, batch: usize, config: &SessionConfig) -> Result<Self> {
         if batch == 0 {
-            return Err(InferError::InvalidInput("batch size 0".into()));
+            return Err(InferError::invalid("DenoiserSession::new", "batch size 0"));
         }
         let path = package.graph_path(graph)?;
         let session = open_session(&path, config)?;
@@ -89,14 +90,17 @@ impl DenoiserSession {
         Ok(me)
     }
 
+    /// Batch size B.
     pub fn batch(&self) -> usize {
         self.batch
     }
 
+    /// Window length T.
     pub fn window(&self) -> usize {
         self.window
     }
 
+    /// Motion values per frame F.
     pub fn motion_dim(&self) -> usize {
         self.motion_dim
     }
@@ -192,11 +196,10 @@ impl DenoiserSession {
         let outputs = self.session.run_binding(&self.binding).map_err(InferError::ort("running the denoiser"))?;
         let (_, x0) = outputs[0].try_extract_tensor::<f32>().map_err(InferError::ort("reading x0"))?;
         if x0.len() != x0_out.len() {
-            return Err(InferError::InvalidInput(format!(
-                "x0 has {} values, the output buffer {}",
-                x0.len(),
-                x0_out.len()
-            )));
+            return Err(InferError::invalid(
+                "DenoiserSession::step",
+                format!("x0 has {} values, the output buffer {}", x0.len(), x0_out.len()),
+            ));
         }
         x0_out.copy_from_slice(x0);
         self.calls += 1;
@@ -207,7 +210,7 @@ impl DenoiserSession {
 fn copy_exact(t: &mut Tensor<f32>, src: &[f32], what: &str) -> Result<()> {
     let (_, dst) = t.extract_tensor_mut();
     if dst.len() != src.len() {
-        return Err(InferError::InvalidInput(format!("{what}: {} values, the tensor holds {}", src.len(), dst.len())));
+        return Err(InferError::invalid(what, format!("{} values, the tensor holds {}", src.len(), dst.len())));
     }
     dst.copy_from_slice(src);
     Ok(())
@@ -215,7 +218,7 @@ fn copy_exact(t: &mut Tensor<f32>, src: &[f32], what: &str) -> Result<()> {
 
 fn fill_rows(t: &mut Tensor<f32>, row: &[f32], row_len: usize, what: &str) -> Result<()> {
     if row.len() != row_len {
-        return Err(InferError::InvalidInput(format!("{what}: {} values, one window needs {row_len}", row.len())));
+        return Err(InferError::invalid(what, format!("{} values, one window needs {row_len}", row.len())));
     }
     let (_, dst) = t.extract_tensor_mut();
     for chunk in dst.chunks_exact_mut(row_len) {
@@ -237,6 +240,7 @@ impl std::fmt::Debug for PcEncoderSession {
 }
 
 impl PcEncoderSession {
+    /// Opens the package's `pc_encoder` graph.
     pub fn new(package: &ModelPackage, config: &SessionConfig) -> Result<Self> {
         let path = package.graph_path("pc_encoder")?;
         let session = open_session(&path, config)?;
@@ -244,6 +248,7 @@ impl PcEncoderSession {
         Ok(Self { session, pc_dim: package.pc_dim() })
     }
 
+    /// Feature width P.
     pub fn pc_dim(&self) -> usize {
         self.pc_dim
     }
@@ -252,7 +257,10 @@ impl PcEncoderSession {
     pub fn encode_into(&mut self, voxels: &[f32], out: &mut Vec<f32>) -> Result<()> {
         let per = hmd2_voxel::VOXELS_PER_FRAME;
         if !voxels.len().is_multiple_of(per) {
-            return Err(InferError::InvalidInput(format!("{} voxel values is not a multiple of {per}", voxels.len())));
+            return Err(InferError::invalid(
+                "voxel grids",
+                format!("{} values is not a multiple of {per}", voxels.len()),
+            ));
         }
         let n = voxels.len() / per;
         out.clear();
@@ -264,7 +272,8 @@ impl PcEncoderSession {
             self.session.run(ort::inputs!["voxels" => input]).map_err(InferError::ort("running the PC encoder"))?;
         let (_, y) = outputs[0].try_extract_tensor::<f32>().map_err(InferError::ort("reading pc_feature"))?;
         if y.len() != n * self.pc_dim {
-            return Err(InferError::InvalidInput(format!("pc_feature has {} values for {n} grids", y.len())));
+            // The graph's output shape was checked against the manifest when the session opened.
+            return Err(InferError::internal(format!("pc_feature has {} values for {n} grids", y.len())));
         }
         out.extend_from_slice(y);
         Ok(())
@@ -283,6 +292,7 @@ impl std::fmt::Debug for RegressorSession {
 }
 
 impl RegressorSession {
+    /// Opens the package's `regressor` graph.
     pub fn new(package: &ModelPackage, config: &SessionConfig) -> Result<Self> {
         let path = package.graph_path("regressor")?;
         let session = open_session(&path, config)?;
@@ -294,7 +304,10 @@ impl RegressorSession {
     pub fn run_into(&mut self, head: &[f32], window: usize, out: &mut Vec<f32>) -> Result<()> {
         let per = window * hmd2_core::features::HEAD_FEATURE_DIM;
         if head.is_empty() || !head.len().is_multiple_of(per) {
-            return Err(InferError::InvalidInput(format!("{} head values is not a multiple of T × 18", head.len())));
+            return Err(InferError::invalid(
+                "regressor head features",
+                format!("{} values is not a multiple of T × 18", head.len()),
+            ));
         }
         let b = head.len() / per;
         let input = TensorRef::from_array_view(([b, window, hmd2_core::features::HEAD_FEATURE_DIM], head))
@@ -306,9 +319,4 @@ impl RegressorSession {
         out.extend_from_slice(y);
         Ok(())
     }
-}
-
-/// Opens a single graph file as a session with the default configuration (tools and tests).
-pub fn open_graph(path: &Path) -> Result<Session> {
-    open_session(path, &SessionConfig::default())
 }

@@ -38,6 +38,10 @@
 //! Bounded over hours: the window buffers hold at most T + h frames; finalised frames wait in a
 //! queue of at most `max_queued_frames` (oldest dropped, counted); the pose history keeps
 //! `history_s`; the scene keeps at most `scene.max_points` points; the feeder channel is bounded.
+//! A pushed sample that completes no window allocates nothing on the Rust heap: the frame's
+//! voxel grid goes into a preallocated buffer, and the PC encoder runs once per window over the
+//! grids of the frames the window adds (`tests/alloc.rs` counts it). Windows, scene-index
+//! rebuilds and finalised frames do allocate.
 //!
 //! ## Threads
 //! A [`Tracker`] is `Send` but not `Sync`: **one thread owns it** (the inference thread) and calls
@@ -45,11 +49,40 @@
 //! a bounded channel; the owner applies what was sent at its next [`Tracker::pump`] or `push`), and
 //! read poses through a [`PoseReader`] (`Clone + Send + Sync`; a mutex held only to copy a few
 //! frames), e.g. from the render thread at display time.
+//!
+//! ## Example
+//! ```
+//! # fn main() -> hmd2_infer::Result<()> {
+//! # hmd2_infer::runtime::doc_setup();
+//! use hmd2_infer::tracker::{HeadSample, Tracker, TrackerConfig};
+//! use hmd2_infer::{Engine, EngineOptions, ModelPackage};
+//!
+//! let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/tiny-diffusion");
+//! let engine = Engine::new(ModelPackage::open(&dir)?, &EngineOptions::default())?;
+//! let mut tracker = Tracker::new(engine, TrackerConfig { latency: Some(10), ..Default::default() })?;
+//! // Two seconds of standing still at 1.6 m, sampled at 90 Hz (the tracker resamples to 60 Hz).
+//! let pose = hmd2_core::Iso3::new(glam::Quat::IDENTITY, glam::Vec3::new(0.0, 0.0, 1.6));
+//! let mut bodies = Vec::new();
+//! for i in 0..180 {
+//!     tracker.push(HeadSample::new(i as f64 / 90.0, pose))?;
+//!     tracker.drain_into(&mut bodies);
+//! }
+//! tracker.flush()?;
+//! tracker.drain_into(&mut bodies);
+//! assert_eq!(bodies.len(), 120); // one body per 60 Hz frame
+//! let head = tracker.skeleton().head();
+//! assert!(bodies[0].T_world_joint[head].translation.distance(bodies[0].T_world_head.translation) < 1e-4);
+//! // The render thread asks for the body at its display time.
+//! let now = tracker.pose_at(1.5)?.expect("frames are finalised");
+//! assert_eq!(now.T_world_joint.len(), tracker.skeleton().len());
+//! # Ok(())
+//! # }
+//! ```
 
 use std::collections::VecDeque;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc::{sync_channel, Receiver, SyncSender, TrySendError};
-use std::sync::{Arc, Mutex};
+use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
 
 use glam::{Quat, Vec3};
 
@@ -77,6 +110,7 @@ pub struct HeadSample {
 }
 
 impl HeadSample {
+    /// A sample of full quality without an image embedding.
     #[allow(non_snake_case)]
     pub fn new(time_s: f64, T_world_device: Iso3) -> Self {
         Self { time_s, T_world_device, quality: 1.0, image_embedding: None }
@@ -89,6 +123,7 @@ impl HeadSample {
 pub struct TrackerConfig {
     /// Latency h in frames (`None`: the package's `defaults.latency`).
     pub latency: Option<usize>,
+    /// Seed of the sample's noise (a run is deterministic for a given seed).
     pub seed: u64,
     /// Device→head calibration (default [`hmd2_core::calibration::default_T_device_head`]).
     pub T_device_head: Iso3,
@@ -104,6 +139,7 @@ pub struct TrackerConfig {
     pub history_s: f64,
     /// Capacity of the feeder channel (messages).
     pub channel_capacity: usize,
+    /// How scene points are kept and indexed.
     pub scene: SceneConfig,
 }
 
@@ -127,27 +163,46 @@ impl Default for TrackerConfig {
 /// Counters of a [`Tracker`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct TrackerStats {
+    /// Head samples received.
     pub samples: u64,
+    /// Samples ignored because their time was not after the previous one (or not finite).
     pub out_of_order: u64,
+    /// Samples below `min_quality` or with a non-finite pose.
     pub low_quality: u64,
+    /// Tracking segments started.
     pub segments: u64,
+    /// 60 Hz frames made from the samples.
     pub ticks: u64,
+    /// Body frames finalised.
     pub frames_out: u64,
+    /// Finalised frames dropped from a full queue (not drained in time).
     pub dropped_frames: u64,
+    /// Calls of [`Tracker::reset`].
     pub resets: u64,
+    /// Messages a [`TrackerFeeder`] dropped because the channel was full.
     pub feeder_dropped: u64,
+    /// Scene points held.
     pub scene_points: usize,
+    /// Rebuilds of the scene's voxel index.
     pub scene_rebuilds: u64,
 }
 
 /// Buffer sizes (memory checks of the soak test).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct Footprint {
+    /// The window buffers.
     pub window: BufferSizes,
+    /// Frames waiting for the next window (at most T).
+    pub pending: usize,
+    /// Finalised frames waiting for [`Tracker::drain`].
     pub queued: usize,
+    /// Finalised frames kept for [`Tracker::pose_at`].
     pub history: usize,
+    /// Measured heads kept for [`Tracker::pose_at`].
     pub head_history: usize,
+    /// Scene points held.
     pub scene_points: usize,
+    /// Cells of the scene's dedup set.
     pub scene_cells: usize,
 }
 
@@ -155,6 +210,7 @@ pub struct Footprint {
 #[derive(Debug, Clone, PartialEq)]
 #[allow(non_snake_case)]
 pub struct BodyPose {
+    /// The time the pose is for (the query's, or the first finalised frame's when earlier).
     pub time_s: f64,
     /// Global joint transforms (m, Z-up world).
     pub T_world_joint: Vec<Iso3>,
@@ -211,6 +267,13 @@ struct History {
     heads: VecDeque<(f64, Iso3)>,
 }
 
+/// Locks the pose history. Every critical section only pushes, pops or clears whole entries (or
+/// reads), so a thread that panicked while holding the lock cannot have left the history
+/// half-updated: a poisoned lock is taken over with the data as it is.
+fn lock(history: &Mutex<History>) -> MutexGuard<'_, History> {
+    history.lock().unwrap_or_else(PoisonError::into_inner)
+}
+
 /// Reads the latest body from any thread (see [`Tracker::pose_reader`]).
 #[derive(Clone)]
 pub struct PoseReader {
@@ -225,37 +288,59 @@ impl std::fmt::Debug for PoseReader {
     }
 }
 
+/// What [`PoseReader::pose_at`] copies out of the history under the lock.
+enum Snapshot {
+    Pose(BodyPose),
+    /// Past the newest finalised frame (its time and local rotations) at a measured head.
+    Restitch { t_last: f64, locals: Vec<Quat>, head: Iso3 },
+}
+
 impl PoseReader {
     /// The body at `display_time_s` (see [`Tracker::pose_at`]).
-    pub fn pose_at(&self, display_time_s: f64) -> Option<BodyPose> {
-        let h = self.history.lock().ok()?;
-        let frames = &h.frames;
-        let (t_last, g_last, l_last) = frames.back()?;
-        if display_time_s <= *t_last {
-            let i = frames.partition_point(|f| f.0 <= display_time_s);
-            if i == 0 {
-                let (t, g, _) = &frames[0];
-                return Some(BodyPose { time_s: *t, T_world_joint: g.clone(), extrapolated_s: 0.0 });
+    pub fn pose_at(&self, display_time_s: f64) -> Result<Option<BodyPose>> {
+        let snapshot = {
+            let h = lock(&self.history);
+            let frames = &h.frames;
+            let Some((t_last, _, l_last)) = frames.back() else { return Ok(None) };
+            if display_time_s <= *t_last {
+                let i = frames.partition_point(|f| f.0 <= display_time_s);
+                if i == 0 {
+                    let (t, g, _) = &frames[0];
+                    Snapshot::Pose(BodyPose { time_s: *t, T_world_joint: g.clone(), extrapolated_s: 0.0 })
+                } else {
+                    let (ta, ga, _) = &frames[i - 1];
+                    let (tb, gb, _) = &frames[i.min(frames.len() - 1)];
+                    let a = if tb > ta { ((display_time_s - ta) / (tb - ta)) as f32 } else { 0.0 };
+                    let g = ga
+                        .iter()
+                        .zip(gb)
+                        .map(|(x, y)| {
+                            Iso3::new(slerp_shortest(x.rotation, y.rotation, a), x.translation.lerp(y.translation, a))
+                        })
+                        .collect();
+                    Snapshot::Pose(BodyPose { time_s: display_time_s, T_world_joint: g, extrapolated_s: 0.0 })
+                }
+            } else {
+                match head_at(&h.heads, display_time_s) {
+                    Some(head) => Snapshot::Restitch { t_last: *t_last, locals: l_last.clone(), head },
+                    None => return Ok(None),
+                }
             }
-            let (ta, ga, _) = &frames[i - 1];
-            let (tb, gb, _) = &frames[i.min(frames.len() - 1)];
-            let a = if tb > ta { ((display_time_s - ta) / (tb - ta)) as f32 } else { 0.0 };
-            let g = ga
-                .iter()
-                .zip(gb)
-                .map(|(x, y)| {
-                    Iso3::new(slerp_shortest(x.rotation, y.rotation, a), x.translation.lerp(y.translation, a))
-                })
-                .collect();
-            return Some(BodyPose { time_s: display_time_s, T_world_joint: g, extrapolated_s: 0.0 });
+        };
+        match snapshot {
+            Snapshot::Pose(p) => Ok(Some(p)),
+            // Past the newest finalised frame: its pose, stitched to the measured head at that time.
+            Snapshot::Restitch { t_last, mut locals, head } => {
+                let mut globals = vec![Iso3::IDENTITY; locals.len()];
+                forward_kinematics_into(&self.skeleton, &self.offsets, &locals, Vec3::ZERO, &mut globals)?;
+                stitch_to_head(&self.skeleton, &self.offsets, &mut locals, &mut globals, &head)?;
+                Ok(Some(BodyPose {
+                    time_s: display_time_s,
+                    T_world_joint: globals,
+                    extrapolated_s: display_time_s - t_last,
+                }))
+            }
         }
-        // Past the newest finalised frame: its pose, stitched to the measured head at that time.
-        let head = head_at(&h.heads, display_time_s)?;
-        let mut locals = l_last.clone();
-        let mut globals = g_last.clone();
-        let _ = forward_kinematics_into(&self.skeleton, &self.offsets, &locals, Vec3::ZERO, &mut globals);
-        stitch_to_head(&self.skeleton, &self.offsets, &mut locals, &mut globals, &head).ok()?;
-        Some(BodyPose { time_s: display_time_s, T_world_joint: globals, extrapolated_s: display_time_s - t_last })
     }
 }
 
@@ -306,8 +391,26 @@ pub struct Tracker {
     feeder_dropped: Arc<AtomicU64>,
     stats: TrackerStats,
     voxels: Box<hmd2_voxel::VoxelGrid>,
+    /// Frames of the segment not yet given to the autoregressor: they wait (at most T of them)
+    /// until the next window has its frames, so that the PC encoder runs once per window.
+    pending: Vec<PendingFrame>,
+    /// Voxel grids of the pending frames that had scene points (1000 values each, in order).
+    pending_grids: Vec<f32>,
+    /// Image embeddings of the pending frames that had one (D values each, in order).
+    pending_images: Vec<f32>,
     pc_buf: Vec<f32>,
     emitted: Vec<(usize, Vec<Quat>, Vec<Iso3>, Iso3)>,
+}
+
+/// One 60 Hz frame waiting for its window (see [`Tracker::pending`]).
+#[derive(Debug, Clone, Copy)]
+#[allow(non_snake_case)]
+struct PendingFrame {
+    T_world_head: Iso3,
+    /// Its grid is in `pending_grids` (the scene had points when it was voxelised).
+    pc_known: bool,
+    /// Its image embedding is in `pending_images`.
+    image_known: bool,
 }
 
 impl std::fmt::Debug for Tracker {
@@ -322,25 +425,32 @@ impl Tracker {
     /// A tracker over an engine made with `samples = 1`.
     pub fn new(engine: Engine, config: TrackerConfig) -> Result<Self> {
         if engine.samples() != 1 {
-            return Err(InferError::InvalidInput(format!(
-                "the tracker draws one sample; the engine was made with samples = {}",
-                engine.samples()
-            )));
+            return Err(InferError::invalid(
+                "Tracker::new engine",
+                format!("the tracker draws one sample; the engine was made with samples = {}", engine.samples()),
+            ));
         }
         let skeleton = Arc::new(engine.skeleton().clone());
         let offsets = match &config.offsets {
             Some(o) if o.len() == skeleton.len() => o.clone(),
             Some(o) => {
-                return Err(InferError::InvalidInput(format!("{} offsets for {} joints", o.len(), skeleton.len())))
+                return Err(InferError::invalid(
+                    "TrackerConfig::offsets",
+                    format!("{} offsets for {} joints", o.len(), skeleton.len()),
+                ))
             }
             None => skeleton.rest_offsets(),
         };
         if !(config.max_gap_s > 0.0 && config.history_s >= 0.0) {
-            return Err(InferError::InvalidInput("max_gap_s must be > 0 and history_s ≥ 0".into()));
+            return Err(InferError::invalid(
+                "TrackerConfig::max_gap_s/history_s",
+                format!("max_gap_s ({}) must be > 0 and history_s ({}) ≥ 0", config.max_gap_s, config.history_s),
+            ));
         }
         let latency = config.latency.unwrap_or(engine.package().manifest.defaults.latency);
         let ar = Autoregressor::new(&engine, latency, config.seed)?;
         let (tx, rx) = sync_channel(config.channel_capacity.max(1));
+        let (t, p, d) = (engine.window(), engine.pc_dim(), engine.image_dim());
         Ok(Self {
             scene: LiveScene::new(config.scene),
             ar,
@@ -361,23 +471,30 @@ impl Tracker {
             feeder_dropped: Arc::new(AtomicU64::new(0)),
             stats: TrackerStats::default(),
             voxels: Box::new([0.0; hmd2_voxel::VOXELS_PER_FRAME]),
-            pc_buf: Vec::new(),
+            pending: Vec::with_capacity(t),
+            pending_grids: Vec::with_capacity(if p > 0 { t * hmd2_voxel::VOXELS_PER_FRAME } else { 0 }),
+            pending_images: Vec::with_capacity(t * d),
+            pc_buf: Vec::with_capacity(t * p),
             emitted: Vec::new(),
         })
     }
 
+    /// The package skeleton the bodies are made of.
     pub fn skeleton(&self) -> &Skeleton {
         &self.skeleton
     }
 
+    /// The subject's bone offsets in use.
     pub fn offsets(&self) -> &[Vec3] {
         &self.offsets
     }
 
+    /// The engine (package, timings).
     pub fn engine(&self) -> &Engine {
         &self.engine
     }
 
+    /// The engine, mutably (e.g. to reset its timings).
     pub fn engine_mut(&mut self) -> &mut Engine {
         &mut self.engine
     }
@@ -387,6 +504,7 @@ impl Tracker {
         self.ar.latency()
     }
 
+    /// The counters so far.
     pub fn stats(&self) -> TrackerStats {
         TrackerStats {
             feeder_dropped: self.feeder_dropped.load(Ordering::Relaxed),
@@ -396,11 +514,16 @@ impl Tracker {
         }
     }
 
+    /// The sizes of the tracker's buffers (to check that memory stays bounded).
     pub fn footprint(&self) -> Footprint {
-        let (frames, heads) = self.history.lock().map(|h| (h.frames.len(), h.heads.len())).unwrap_or((0, 0));
+        let (frames, heads) = {
+            let h = lock(&self.history);
+            (h.frames.len(), h.heads.len())
+        };
         let (pts, cells) = self.scene.footprint();
         Footprint {
             window: self.ar.buffer_sizes(),
+            pending: self.pending.len(),
             queued: self.queue.len(),
             history: frames,
             head_history: heads,
@@ -477,7 +600,8 @@ impl Tracker {
                 n += self.end_segment()?;
             }
         }
-        if let Ok(mut h) = self.history.lock() {
+        {
+            let mut h = lock(&self.history);
             h.heads.push_back((sample.time_s, T_world_head));
             while h.heads.len() > 2 && h.heads.front().is_some_and(|f| sample.time_s - f.0 > 0.5) {
                 h.heads.pop_front();
@@ -504,12 +628,13 @@ impl Tracker {
         Ok(n)
     }
 
-    /// One 60 Hz frame of the current segment.
+    /// One 60 Hz frame of the current segment: voxelised now (with the scene as it is now), given
+    /// to the autoregressor with the other pending frames once the next window has its frames.
     #[allow(non_snake_case)]
     fn tick(&mut self, T_world_head: Iso3) -> Result<usize> {
         let tick_time = self.next_tick;
         self.stats.ticks += 1;
-        self.next_tick = self.segment_t0 + (self.ar.total() + 1) as f64 * TICK_S;
+        self.next_tick = self.segment_t0 + (self.ar.total() + self.pending.len() + 1) as f64 * TICK_S;
         let mut pc_known = false;
         if self.engine.pc_dim() > 0 {
             let t0 = std::time::Instant::now();
@@ -517,20 +642,66 @@ impl Tracker {
             pc_known = self.scene.voxelize(&T_world_head, &mut self.voxels)?;
             self.engine.timings_mut().voxels += t0.elapsed();
             if pc_known {
-                self.engine.encode_pc(&self.voxels[..], &mut self.pc_buf)?;
+                self.pending_grids.extend_from_slice(&self.voxels[..]);
             }
         }
-        let image = match &self.image_latest {
-            Some((t, e)) if (tick_time - t).abs() <= 2.0 / 30.0 => Some(e.as_slice()),
-            _ => None,
+        let d = self.engine.image_dim();
+        let image_known = match &self.image_latest {
+            Some((t, e)) if d > 0 && (tick_time - t).abs() <= 2.0 / 30.0 => {
+                if e.len() != d {
+                    return Err(InferError::invalid(
+                        "HeadSample::image_embedding",
+                        format!("{} values, the package expects {d}", e.len()),
+                    ));
+                }
+                self.pending_images.extend_from_slice(e);
+                true
+            }
+            _ => false,
         };
-        let pc = pc_known.then_some(self.pc_buf.as_slice());
-        let image = image.map(|v| v.to_vec());
-        self.ar.push_frame(T_world_head, pc, image.as_deref())?;
-        if !self.ar.ready() {
+        self.pending.push(PendingFrame { T_world_head, pc_known, image_known });
+        if self.pending.len() < self.ar.frames_until_ready() {
             return Ok(0);
         }
+        self.commit_pending()?;
         self.run_windows(false)
+    }
+
+    /// Encodes the pending frames' grids in one PC-encoder call and pushes the frames into the
+    /// autoregressor.
+    fn commit_pending(&mut self) -> Result<()> {
+        let r = self.push_pending();
+        self.clear_pending();
+        r
+    }
+
+    fn push_pending(&mut self) -> Result<()> {
+        if self.pending.is_empty() {
+            return Ok(());
+        }
+        if !self.pending_grids.is_empty() {
+            self.engine.encode_pc(&self.pending_grids, &mut self.pc_buf)?;
+        }
+        let (p, d) = (self.engine.pc_dim(), self.engine.image_dim());
+        let (mut gi, mut ii) = (0, 0);
+        for f in &self.pending {
+            let pc = f.pc_known.then(|| {
+                gi += 1;
+                &self.pc_buf[(gi - 1) * p..gi * p]
+            });
+            let image = f.image_known.then(|| {
+                ii += 1;
+                &self.pending_images[(ii - 1) * d..ii * d]
+            });
+            self.ar.push_frame(f.T_world_head, pc, image)?;
+        }
+        Ok(())
+    }
+
+    fn clear_pending(&mut self) {
+        self.pending.clear();
+        self.pending_grids.clear();
+        self.pending_images.clear();
     }
 
     fn run_windows(&mut self, flush: bool) -> Result<usize> {
@@ -560,7 +731,8 @@ impl Tracker {
     fn finalise(&mut self, idx: usize, locals: Vec<Quat>, globals: Vec<Iso3>, T_world_head: Iso3) {
         let time_s = self.segment_t0 + idx as f64 * TICK_S;
         self.stats.frames_out += 1;
-        if let Ok(mut h) = self.history.lock() {
+        {
+            let mut h = lock(&self.history);
             h.frames.push_back((time_s, globals.clone(), locals.clone()));
             while h.frames.len() > 2 && h.frames.front().is_some_and(|f| time_s - f.0 > self.config.history_s) {
                 h.frames.pop_front();
@@ -582,6 +754,7 @@ impl Tracker {
 
     fn end_segment(&mut self) -> Result<usize> {
         self.in_segment = false;
+        self.commit_pending()?;
         let n = self.run_windows(true)?;
         self.ar.new_segment();
         Ok(n)
@@ -606,7 +779,9 @@ impl Tracker {
         self.last = None;
         self.image_latest = None;
         self.queue.clear();
-        if let Ok(mut h) = self.history.lock() {
+        self.clear_pending();
+        {
+            let mut h = lock(&self.history);
             h.frames.clear();
             h.heads.clear();
         }
@@ -628,7 +803,7 @@ impl Tracker {
     /// pose re-stitched to the measured head at `display_time_s` (interpolated between the last
     /// samples, or the newest one held), with [`BodyPose::extrapolated_s`] saying how far ahead.
     /// `None` before the first frame is finalised.
-    pub fn pose_at(&self, display_time_s: f64) -> Option<BodyPose> {
+    pub fn pose_at(&self, display_time_s: f64) -> Result<Option<BodyPose>> {
         self.pose_reader().pose_at(display_time_s)
     }
 }

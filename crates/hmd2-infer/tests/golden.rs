@@ -1,17 +1,14 @@
 //! Golden parity: the engine's schedule, denoiser call, PC encoder and a whole seeded DDIM run
 //! against the PyTorch outputs stored in the tiny packages (tolerance from the manifest).
 
-use std::path::{Path, PathBuf};
+mod common;
 
+use common::data;
 use hmd2_infer::npy::read_npy_f32;
 use hmd2_infer::package::ModelPackage;
 use hmd2_infer::runtime::SessionConfig;
 use hmd2_infer::schedule::{cosine_alphas_cumprod, ddim_timesteps, DdimSchedule};
 use hmd2_infer::session::{DenoiserSession, PcEncoderSession, RegressorSession};
-
-fn data(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data").join(name)
-}
 
 fn golden(p: &ModelPackage, name: &str) -> Vec<f32> {
     read_npy_f32(&p.golden_path(name).unwrap_or_else(|| panic!("no golden {name}"))).unwrap().1

@@ -5,9 +5,8 @@ mod common;
 use std::path::Path;
 
 use common::*;
-use hmd2_infer::engine::{Engine, EngineOptions};
 use hmd2_infer::package::{subject_offsets, ModelPackage, Precision};
-use hmd2_infer::InferError;
+use hmd2_infer::{Engine, EngineOptions, InferError};
 
 /// A copy of the tiny package with its manifest edited by `edit`.
 fn edited(edit: impl FnOnce(&mut serde_json::Value)) -> (tempfile::TempDir, std::path::PathBuf) {

@@ -274,10 +274,10 @@ fn reset_forgets_the_session_and_restarts_deterministically() {
     let mut t = tracker(TrackerConfig::default());
     t.add_points(&points);
     run_tracker(&mut t, &s[..150]);
-    assert!(t.pose_at(1.0).is_some());
+    assert!(t.pose_at(1.0).unwrap().is_some());
     t.reset();
     assert!(t.drain().is_empty());
-    assert!(t.pose_at(1.0).is_none());
+    assert!(t.pose_at(1.0).unwrap().is_none());
     assert_eq!(t.stats().resets, 1);
     assert!(t.stats().scene_points > 0, "points survive a reset");
     let after = run_tracker(&mut t, &s);
@@ -329,14 +329,14 @@ fn pose_at_display_time() {
     // Inside the finalised range: interpolated between neighbours.
     let n = frames.len();
     let mid = (frames[n - 20].time_s + frames[n - 19].time_s) / 2.0;
-    let p = t.pose_at(mid).unwrap();
+    let p = t.pose_at(mid).unwrap().unwrap();
     assert_eq!(p.extrapolated_s, 0.0);
     let h = t.skeleton().head();
     let want = frames[n - 20].T_world_joint[h].translation.lerp(frames[n - 19].T_world_joint[h].translation, 0.5);
     assert!((p.T_world_joint[h].translation - want).length() < 1e-5);
     // Ahead of it: the newest body on the newest measured head.
     let now = s.last().unwrap().time_s;
-    let p = t.pose_at(now).unwrap();
+    let p = t.pose_at(now).unwrap().unwrap();
     assert!((p.extrapolated_s - (now - last.time_s)).abs() < 1e-9 && p.extrapolated_s > 0.0);
     assert!((p.T_world_joint[h].translation - poses[199].translation).length() < 1e-4);
 }
@@ -364,7 +364,7 @@ fn fed_from_another_thread() {
     let render = std::thread::spawn(move || {
         let mut seen = 0;
         for _ in 0..2000 {
-            if reader.pose_at(2.0).is_some() {
+            if reader.pose_at(2.0).unwrap().is_some() {
                 seen += 1;
             }
             std::thread::yield_now();
@@ -434,6 +434,7 @@ fn soak(minutes: usize) {
     for x in f {
         assert!(x.window.frames <= 32 + 10 + 1, "{x:?}");
         assert!(x.queued == 0 && x.history <= 2 * 60 + 2 && x.head_history <= 60, "{x:?}");
+        assert!(x.pending <= 32, "{x:?}");
         assert!(x.scene_points <= 60_000, "{x:?}");
     }
     if rss.len() >= 3 && rss[1] > 0 {
@@ -517,4 +518,17 @@ fn guidance_zero_is_the_unconditional_model_and_temperature_zero_removes_diversi
     let (cold, _) = run(EngineOptions { temperature: Some(0.0), ..Default::default() });
     assert_eq!(max_diff(&cold[..1], &cold[1..]), 0.0, "τ = 0 with η = 0: every sample is the same");
     assert!(max_diff(&plain[..1], &plain[1..]) > 1e-3, "τ = 1: samples differ");
+}
+
+#[test]
+fn errors_say_who_is_at_fault() {
+    use hmd2_infer::{Engine, EngineOptions, InferError};
+    let e = Engine::new(tiny(), &EngineOptions { samples: 0, ..Default::default() }).unwrap_err();
+    assert!(matches!(&e, InferError::InvalidArgument { what, .. } if what.contains("samples")), "{e:?}");
+    let mut engine = engine(1);
+    let input = OfflineInput { T_world_head: &[], points: None, image: None, offsets: None };
+    let e = sample_sequence(&mut engine, &input, &OfflineOptions::default(), |_, _| {}).unwrap_err();
+    assert!(matches!(e, InferError::InvalidArgument { .. }), "{e:?}");
+    let e = Tracker::new(engine, TrackerConfig { max_gap_s: 0.0, ..Default::default() }).unwrap_err();
+    assert!(matches!(&e, InferError::InvalidArgument { why, .. } if why.contains("max_gap_s")), "{e:?}");
 }

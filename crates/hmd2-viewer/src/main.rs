@@ -93,6 +93,10 @@ fn screenshot(a: &Args, out: &Path) -> Result<()> {
 }
 
 fn main() -> Result<()> {
+    // Before wgpu (or any thread) starts: Mesa's Vulkan loader layer connects to Wayland and
+    // libwayland prints an alarming "error: XDG_RUNTIME_DIR is invalid or not set" without it.
+    ensure_xdg_runtime_dir();
+    use_venv_onnxruntime()?;
     let a = Args::parse();
     if let Some(out) = &a.screenshot {
         return screenshot(&a, out);
@@ -114,4 +118,24 @@ fn main() -> Result<()> {
         Box::new(move |cc| Ok(Box::new(ViewerApp::new(cc.wgpu_render_state.as_ref(), options)))),
     )
     .map_err(|e| anyhow::anyhow!("the window failed: {e}"))
+}
+
+/// Points the engine at ONNX Runtime when `ORT_DYLIB_PATH` is not set: the `.venv` that
+/// `make venv` makes in the checkout, found upward from the current directory or the executable.
+/// (The library never searches; without either it reports how to configure the runtime.)
+fn use_venv_onnxruntime() -> Result<()> {
+    if std::env::var_os(hmd2_infer::runtime::ORT_DYLIB_ENV).is_some_and(|v| !v.is_empty()) {
+        return Ok(());
+    }
+    let exe_dir = std::env::current_exe().ok().and_then(|e| e.parent().map(std::path::Path::to_path_buf));
+    let starts = [std::env::current_dir().ok(), exe_dir];
+    let found = starts
+        .iter()
+        .flatten()
+        .flat_map(|d| d.ancestors())
+        .find_map(|d| hmd2_infer::runtime::find_in_venv(&d.join(".venv")));
+    if let Some(lib) = found {
+        hmd2_infer::runtime::set_library_path(lib)?;
+    }
+    Ok(())
 }

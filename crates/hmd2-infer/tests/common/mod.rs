@@ -2,12 +2,28 @@
 use std::path::{Path, PathBuf};
 
 use hmd2_core::Iso3;
-use hmd2_infer::engine::{Engine, EngineOptions};
 use hmd2_infer::package::ModelPackage;
+use hmd2_infer::{Engine, EngineOptions};
 use hmd2_infer::tracker::HeadSample;
 
+/// A test package folder; also points the engine at ONNX Runtime (see [`runtime`]).
 pub fn data(name: &str) -> PathBuf {
+    runtime();
     Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data").join(name)
+}
+
+/// When `ORT_DYLIB_PATH` is not set (`make test` sets it), the checkout's `.venv` runtime, so
+/// that a plain `cargo test` works after `make venv`. The library itself never searches.
+pub fn runtime() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        if std::env::var_os(hmd2_infer::runtime::ORT_DYLIB_ENV).is_none() {
+            let venv = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../.venv");
+            if let Some(lib) = hmd2_infer::runtime::find_in_venv(&venv) {
+                hmd2_infer::runtime::set_library_path(lib).expect("the venv's runtime library");
+            }
+        }
+    });
 }
 
 pub fn tiny() -> ModelPackage {
