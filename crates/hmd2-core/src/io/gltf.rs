@@ -13,14 +13,21 @@
 //!   one hemisphere and interpolate the short way). Key `f` is at `f / fps` seconds.
 //! - Optionally (**default on**) a **skin** over the joint nodes, with inverse bind matrices of the
 //!   rest pose (identity rotations, the motion's offsets, root at its offset) in the joint tree's
-//!   space. There is no mesh: the skin lets importers (Blender) build an armature.
+//!   space; the skin lets importers (Blender) build an armature.
+//! - With the skin, optionally (**default on**, [`GltfOptions::mesh`]) a **body mesh** so that any
+//!   glTF viewer shows a body, not only invisible joints: one capsule per bone (parent joint to
+//!   child joint, radius from the bone's length, see [`bone_radius`]) and a sphere on every end
+//!   joint, in the rest pose, each vertex bound rigidly (weight 1) to the joint the bone hangs from
+//!   (a bone is rigid in its parent's frame). One primitive, one matte orange material, on its own
+//!   root node [`MESH_NODE`] without a transform, as glTF wants for skinned meshes.
 //!
-//! Every accessor has its own buffer view in one binary chunk; no extensions are used.
+//! Every accessor has its own buffer view in one binary chunk; no extensions are used. The files
+//! pass the Khronos glTF validator without errors (`crates/hmd2-cli/tests/glb_validator.rs`).
 
 use std::borrow::Cow;
 use std::path::Path;
 
-use glam::{Mat4, Quat};
+use glam::{Mat4, Quat, Vec3};
 use gltf_json as json;
 use json::validation::Checked::Valid;
 use json::validation::USize64;
@@ -36,34 +43,62 @@ pub struct GltfOptions {
     pub y_up: bool,
     /// Add a skin over the joint nodes (with rest-pose inverse bind matrices).
     pub skin: bool,
+    /// Add the skinned body mesh (capsules per bone; see the module docs). Needs [`Self::skin`];
+    /// ignored without it.
+    pub mesh: bool,
     /// The animation's name.
     pub animation_name: String,
 }
 
 impl Default for GltfOptions {
     fn default() -> Self {
-        Self { y_up: true, skin: true, animation_name: "motion".to_string() }
+        Self { y_up: true, skin: true, mesh: true, animation_name: "motion".to_string() }
     }
 }
 
 /// Name of the axis-change node (see the module docs).
 pub const Y_UP_NODE: &str = "hmd2_z_up_to_y_up";
 
+/// Name of the node that carries the skinned body mesh (see the module docs).
+pub const MESH_NODE: &str = "hmd2_body_mesh";
+
+/// The body mesh's colour (linear RGBA, the viewer's body orange).
+const BODY_COLOUR: [f32; 4] = [0.9, 0.35, 0.05, 1.0];
+
+/// Radius (m) of a bone's capsule in the body mesh: 18 % of its length, kept within 2.5–6 cm so
+/// that short spine links stay visible and long leg bones do not swell.
+pub fn bone_radius(length_m: f32) -> f32 {
+    (0.18 * length_m).clamp(0.025, 0.06)
+}
+
+/// Radius (m) of the sphere on an end joint: 10 cm for a head, 4 cm otherwise (hands, feet).
+fn end_radius(name: &str) -> f32 {
+    if name.to_ascii_lowercase().contains("head") {
+        0.1
+    } else {
+        0.04
+    }
+}
+
 /// Builds the binary chunk, one aligned view per accessor.
 struct Bin {
     data: Vec<u8>,
-    views: Vec<(usize, usize)>,
+    views: Vec<(usize, usize, Option<json::buffer::Target>)>,
 }
 
 impl Bin {
-    fn push_f32s(&mut self, values: impl IntoIterator<Item = f32>) -> usize {
+    fn push_bytes(&mut self, bytes: impl IntoIterator<Item = [u8; 4]>, target: Option<json::buffer::Target>) -> usize {
         self.data.resize(self.data.len().div_ceil(4) * 4, 0);
         let start = self.data.len();
-        for v in values {
-            self.data.extend_from_slice(&v.to_le_bytes());
+        for b in bytes {
+            self.data.extend_from_slice(&b);
         }
-        self.views.push((start, self.data.len() - start));
+        self.views.push((start, self.data.len() - start, target));
         self.views.len() - 1
+    }
+
+    fn push_f32s(&mut self, values: impl IntoIterator<Item = f32>) -> usize {
+        self.push_bytes(values.into_iter().map(f32::to_le_bytes), None)
     }
 }
 
@@ -74,20 +109,109 @@ fn accessor(
     ty: json::accessor::Type,
     min_max: Option<(f32, f32)>,
 ) -> json::Index<json::Accessor> {
+    let min_max = min_max.map(|(a, b)| (vec![a], vec![b]));
+    typed_accessor(root, view, count, ty, json::accessor::ComponentType::F32, min_max)
+}
+
+fn typed_accessor(
+    root: &mut json::Root,
+    view: json::Index<json::buffer::View>,
+    count: usize,
+    ty: json::accessor::Type,
+    component: json::accessor::ComponentType,
+    min_max: Option<(Vec<f32>, Vec<f32>)>,
+) -> json::Index<json::Accessor> {
+    let (min, max) = min_max.map_or((None, None), |(a, b)| (Some(json::Value::from(a)), Some(json::Value::from(b))));
     root.push(json::Accessor {
         buffer_view: Some(view),
         byte_offset: Some(USize64(0)),
         count: USize64::from(count),
-        component_type: Valid(json::accessor::GenericComponentType(json::accessor::ComponentType::F32)),
+        component_type: Valid(json::accessor::GenericComponentType(component)),
         extensions: Default::default(),
         extras: Default::default(),
         type_: Valid(ty),
-        min: min_max.map(|(a, _)| json::Value::from(vec![a])),
-        max: min_max.map(|(_, b)| json::Value::from(vec![b])),
+        min,
+        max,
         name: None,
         normalized: false,
         sparse: None,
     })
+}
+
+/// The body mesh in the rest pose (the skin's bind space): per vertex a position, a unit normal
+/// and the one joint it is bound to; triangles counter-clockwise seen from outside.
+#[derive(Debug, Default)]
+struct BodyMesh {
+    positions: Vec<Vec3>,
+    normals: Vec<Vec3>,
+    joints: Vec<u16>,
+    indices: Vec<u32>,
+}
+
+/// Segments around a capsule and rings per half sphere.
+const AROUND: usize = 12;
+const RINGS: usize = 4;
+
+impl BodyMesh {
+    /// A capsule from `a` to `b` (a sphere when they coincide) of radius `r`, bound to `joint`.
+    fn capsule(&mut self, a: Vec3, b: Vec3, r: f32, joint: u16) {
+        let len = a.distance(b);
+        let d = if len > 1e-6 { (b - a) / len } else { Vec3::Z };
+        // Right-handed basis (u, w, d): the ring runs counter-clockwise seen from +d.
+        let u = d.any_orthonormal_vector();
+        let w = d.cross(u);
+        let half = std::f32::consts::FRAC_PI_2;
+        // Rings from the bottom (around a) to the top (around b): latitude phi in (−π/2, π/2);
+        // the equator ring is doubled (at a and at b) unless the capsule is a sphere.
+        let mut rings: Vec<(Vec3, f32)> = (1..=RINGS).map(|k| (a, -half + k as f32 * half / RINGS as f32)).collect();
+        let first_top = if len > 1e-6 { 0 } else { 1 };
+        rings.extend((first_top..RINGS).map(|k| (b, k as f32 * half / RINGS as f32)));
+        let base = self.positions.len() as u32;
+        let mut vertex = |centre: Vec3, n: Vec3| {
+            self.positions.push(centre + r * n);
+            self.normals.push(n);
+            self.joints.push(joint);
+        };
+        vertex(a, -d);
+        for &(centre, phi) in &rings {
+            let (sp, cp) = phi.sin_cos();
+            for i in 0..AROUND {
+                let (st, ct) = (i as f32 * std::f32::consts::TAU / AROUND as f32).sin_cos();
+                vertex(centre, (cp * (ct * u + st * w) + sp * d).normalize());
+            }
+        }
+        vertex(b, d);
+        let top = base + 1 + (rings.len() * AROUND) as u32;
+        let ring = |k: usize, i: usize| base + 1 + (k * AROUND + i % AROUND) as u32;
+        for i in 0..AROUND {
+            self.indices.extend([base, ring(0, i + 1), ring(0, i)]);
+            for k in 0..rings.len() - 1 {
+                let (a0, a1, b0, b1) = (ring(k, i), ring(k, i + 1), ring(k + 1, i), ring(k + 1, i + 1));
+                self.indices.extend([a0, a1, b0, a1, b1, b0]);
+            }
+            let last = rings.len() - 1;
+            self.indices.extend([top, ring(last, i), ring(last, i + 1)]);
+        }
+    }
+
+    /// One capsule per bone (bound to the parent joint) and a sphere on each end joint (bound to
+    /// it), at the rest positions `rest`.
+    fn body(skel: &Skeleton, rest: &[Vec3]) -> Self {
+        let mut mesh = Self::default();
+        for (j, joint) in skel.joints.iter().enumerate() {
+            if let Some(p) = joint.parent {
+                let len = rest[p].distance(rest[j]);
+                // Coincident joints (zero-length links in some BVH rigs) draw nothing.
+                if len > 1e-4 {
+                    mesh.capsule(rest[p], rest[j], bone_radius(len), p as u16);
+                }
+            }
+            if skel.children(j).next().is_none() {
+                mesh.capsule(rest[j], rest[j], end_radius(&joint.name), j as u16);
+            }
+        }
+        mesh
+    }
 }
 
 /// The motion as `.glb` bytes (see the module docs).
@@ -127,14 +251,34 @@ pub fn motion_to_glb(motion: &Motion, opts: &GltfOptions) -> Result<Vec<u8>> {
             .collect();
         rotation_views.push(bin.push_f32s(keys));
     }
-    let ibm_view = opts.skin.then(|| {
-        // Rest pose: identity rotations, the motion's offsets, root at its offset.
-        let mut rest = vec![Mat4::IDENTITY; n];
-        for (j, joint) in skel.joints.iter().enumerate() {
-            let local = Mat4::from_translation(motion.offsets[j]);
-            rest[j] = joint.parent.map_or(local, |p| rest[p] * local);
-        }
-        bin.push_f32s(rest.iter().flat_map(|m| m.inverse().to_cols_array()))
+    // Rest pose: identity rotations, the motion's offsets, root at its offset.
+    let mut rest = vec![Mat4::IDENTITY; n];
+    for (j, joint) in skel.joints.iter().enumerate() {
+        let local = Mat4::from_translation(motion.offsets[j]);
+        rest[j] = joint.parent.map_or(local, |p| rest[p] * local);
+    }
+    let ibm_view = opts.skin.then(|| bin.push_f32s(rest.iter().flat_map(|m| m.inverse().to_cols_array())));
+    // JOINTS_0 holds u16 joint indices.
+    let mesh_views = (opts.skin && opts.mesh && n <= usize::from(u16::MAX)).then(|| {
+        let rest_positions: Vec<Vec3> = rest.iter().map(|m| m.w_axis.truncate()).collect();
+        let mesh = BodyMesh::body(skel, &rest_positions);
+        let array = Some(json::buffer::Target::ArrayBuffer);
+        let (lo, hi) =
+            mesh.positions.iter().fold((Vec3::INFINITY, Vec3::NEG_INFINITY), |(lo, hi), p| (lo.min(*p), hi.max(*p)));
+        let positions = bin.push_bytes(mesh.positions.iter().flat_map(|p| p.to_array().map(f32::to_le_bytes)), array);
+        let normals = bin.push_bytes(mesh.normals.iter().flat_map(|p| p.to_array().map(f32::to_le_bytes)), array);
+        let joints = bin.push_bytes(
+            mesh.joints.iter().flat_map(|&j| {
+                let [a, b] = j.to_le_bytes();
+                [[a, b, 0, 0], [0; 4]]
+            }),
+            array,
+        );
+        let weights =
+            bin.push_bytes(mesh.joints.iter().flat_map(|_| [1f32, 0.0, 0.0, 0.0].map(f32::to_le_bytes)), array);
+        let indices = bin
+            .push_bytes(mesh.indices.iter().map(|i| i.to_le_bytes()), Some(json::buffer::Target::ElementArrayBuffer));
+        (mesh.positions.len(), mesh.indices.len(), (lo, hi), [positions, normals, joints, weights, indices])
     });
 
     let buffer = root.push(json::Buffer {
@@ -147,7 +291,7 @@ pub fn motion_to_glb(motion: &Motion, opts: &GltfOptions) -> Result<Vec<u8>> {
     let views: Vec<json::Index<json::buffer::View>> = bin
         .views
         .iter()
-        .map(|&(offset, length)| {
+        .map(|&(offset, length, target)| {
             root.push(json::buffer::View {
                 buffer,
                 byte_length: USize64::from(length),
@@ -156,7 +300,7 @@ pub fn motion_to_glb(motion: &Motion, opts: &GltfOptions) -> Result<Vec<u8>> {
                 extensions: Default::default(),
                 extras: Default::default(),
                 name: None,
-                target: None,
+                target: target.map(Valid),
             })
         })
         .collect();
@@ -192,13 +336,7 @@ pub fn motion_to_glb(motion: &Motion, opts: &GltfOptions) -> Result<Vec<u8>> {
     } else {
         joint_nodes[root_index]
     };
-    let scene = root.push(json::Scene {
-        extensions: Default::default(),
-        extras: Default::default(),
-        name: Some(skel.name.clone()),
-        nodes: vec![top],
-    });
-    root.scene = Some(scene);
+    let mut scene_nodes = vec![top];
 
     // Animation.
     let mut samplers = Vec::with_capacity(n + 1);
@@ -237,7 +375,7 @@ pub fn motion_to_glb(motion: &Motion, opts: &GltfOptions) -> Result<Vec<u8>> {
 
     if let Some(v) = ibm_view {
         let ibm = accessor(&mut root, views[v], n, json::accessor::Type::Mat4, None);
-        root.push(json::Skin {
+        let skin = root.push(json::Skin {
             extensions: Default::default(),
             extras: Default::default(),
             inverse_bind_matrices: Some(ibm),
@@ -245,7 +383,57 @@ pub fn motion_to_glb(motion: &Motion, opts: &GltfOptions) -> Result<Vec<u8>> {
             name: Some(skel.name.clone()),
             skeleton: Some(joint_nodes[root_index]),
         });
+        if let Some((vertices, indices, (lo, hi), [pos, nor, jnt, wgt, idx])) = mesh_views {
+            use json::accessor::{ComponentType as C, Type as T};
+            use json::mesh::Semantic;
+            let min_max = Some((lo.to_array().to_vec(), hi.to_array().to_vec()));
+            let attributes = [
+                (Semantic::Positions, typed_accessor(&mut root, views[pos], vertices, T::Vec3, C::F32, min_max)),
+                (Semantic::Normals, typed_accessor(&mut root, views[nor], vertices, T::Vec3, C::F32, None)),
+                (Semantic::Joints(0), typed_accessor(&mut root, views[jnt], vertices, T::Vec4, C::U16, None)),
+                (Semantic::Weights(0), typed_accessor(&mut root, views[wgt], vertices, T::Vec4, C::F32, None)),
+            ];
+            let indices = typed_accessor(&mut root, views[idx], indices, T::Scalar, C::U32, None);
+            let material = root.push(json::Material {
+                name: Some("hmd2_body".to_string()),
+                pbr_metallic_roughness: json::material::PbrMetallicRoughness {
+                    base_color_factor: json::material::PbrBaseColorFactor(BODY_COLOUR),
+                    metallic_factor: json::material::StrengthFactor(0.0),
+                    roughness_factor: json::material::StrengthFactor(0.8),
+                    ..Default::default()
+                },
+                ..Default::default()
+            });
+            let mesh = root.push(json::Mesh {
+                extensions: Default::default(),
+                extras: Default::default(),
+                name: Some("hmd2_body".to_string()),
+                primitives: vec![json::mesh::Primitive {
+                    attributes: attributes.into_iter().map(|(s, a)| (Valid(s), a)).collect(),
+                    extensions: Default::default(),
+                    extras: Default::default(),
+                    indices: Some(indices),
+                    material: Some(material),
+                    mode: Valid(json::mesh::Mode::Triangles),
+                    targets: None,
+                }],
+                weights: None,
+            });
+            scene_nodes.push(root.push(json::Node {
+                name: Some(MESH_NODE.to_string()),
+                mesh: Some(mesh),
+                skin: Some(skin),
+                ..Default::default()
+            }));
+        }
     }
+    let scene = root.push(json::Scene {
+        extensions: Default::default(),
+        extras: Default::default(),
+        name: Some(skel.name.clone()),
+        nodes: scene_nodes,
+    });
+    root.scene = Some(scene);
 
     let json_text = json::serialize::to_string(&root)
         .map_err(|e| Error::invalid("glTF export", ErrorKind::Syntax, format!("JSON: {e}")))?;
@@ -271,7 +459,7 @@ pub fn read_glb(path: &Path) -> Result<Motion> {
 }
 
 /// Parses glTF bytes into a [`Motion`]:
-/// - **joints**: the first skin's joints, else every node except [`Y_UP_NODE`], ordered parents
+/// - **joints**: the first skin's joints, else every node except [`Y_UP_NODE`] and mesh nodes, ordered parents
 ///   first; names from the nodes (`joint<i>` when unnamed);
 /// - **axes**: when the root joint hangs under [`Y_UP_NODE`] the numbers are already hmd2's (Z up);
 ///   otherwise the file is taken as glTF's Y up and turned +90° about X;
@@ -296,7 +484,7 @@ pub fn glb_to_motion(bytes: &[u8], path: &Path) -> Result<Motion> {
             skin.joints().for_each(|n| v[n.index()] = true);
             v
         }
-        None => nodes.iter().map(|n| n.name() != Some(Y_UP_NODE)).collect(),
+        None => nodes.iter().map(|n| n.name() != Some(Y_UP_NODE) && n.mesh().is_none()).collect(),
     };
     // Parents first: depth-first from the joint roots, children in file order.
     let mut order = Vec::new();
@@ -427,8 +615,15 @@ mod tests {
         Motion::new(s.clone(), s.rest_offsets(), 30.0, rots, roots).unwrap()
     }
 
-    /// Imports the .glb with the `gltf` crate, samples every key and runs FK over the node tree.
+    /// Imports the .glb with the `gltf` crate, samples every key and runs FK over the node tree:
+    /// the joint names, key times and per key the joints' global positions.
     fn import_positions(bytes: &[u8]) -> (Vec<String>, Vec<f32>, Vec<Vec<Vec3>>) {
+        let (names, times, globals) = import_globals(bytes);
+        (names, times, globals.iter().map(|g| g.iter().map(|m| m.w_axis.truncate()).collect()).collect())
+    }
+
+    /// As [`import_positions`], with the joints' global matrices (hmd2's frame, Z up) per key.
+    fn import_globals(bytes: &[u8]) -> (Vec<String>, Vec<f32>, Vec<Vec<Mat4>>) {
         let (doc, buffers, _) = ::gltf::import_slice(bytes).unwrap();
         let nodes: Vec<::gltf::Node> = doc.nodes().collect();
         let mut parent = vec![None; nodes.len()];
@@ -457,7 +652,8 @@ mod tests {
         }
         let names: Vec<String> = nodes.iter().map(|n| n.name().unwrap_or("").to_string()).collect();
         // Joint nodes only (the axis-change node is left out: positions in hmd2's frame).
-        let joint_nodes: Vec<usize> = (0..nodes.len()).filter(|&i| names[i] != Y_UP_NODE).collect();
+        let joint_nodes: Vec<usize> =
+            (0..nodes.len()).filter(|&i| names[i] != Y_UP_NODE && nodes[i].mesh().is_none()).collect();
         let mut out = Vec::new();
         for f in 0..times.len() {
             let mut g = vec![Mat4::IDENTITY; nodes.len()];
@@ -471,7 +667,7 @@ mod tests {
                     _ => local,
                 };
             }
-            out.push(joint_nodes.iter().map(|&i| g[i].w_axis.truncate()).collect());
+            out.push(joint_nodes.iter().map(|&i| g[i]).collect());
         }
         (joint_nodes.iter().map(|&i| names[i].clone()).collect(), times, out)
     }
@@ -501,13 +697,89 @@ mod tests {
         assert!((Quat::from_array(r) * Vec3::Z - Vec3::Y).length() < 1e-6);
     }
 
+    /// Distance from `p` to the segment `a`–`b`.
+    fn segment_distance(p: Vec3, a: Vec3, b: Vec3) -> f32 {
+        let ab = b - a;
+        let t = if ab.length_squared() > 0.0 { ((p - a).dot(ab) / ab.length_squared()).clamp(0.0, 1.0) } else { 0.0 };
+        p.distance(a + t * ab)
+    }
+
+    #[test]
+    fn the_skinned_mesh_follows_the_bones() {
+        let m = wave(45);
+        let bytes = motion_to_glb(&m, &GltfOptions::default()).unwrap();
+        let (doc, buffers, _) = ::gltf::import_slice(&bytes).unwrap();
+        let mesh_node = doc.nodes().find(|n| n.name() == Some(MESH_NODE)).unwrap();
+        // A root node without a transform, as skinned meshes want.
+        assert!(doc.default_scene().unwrap().nodes().any(|n| n.index() == mesh_node.index()));
+        assert_eq!(mesh_node.transform().matrix(), Mat4::IDENTITY.to_cols_array_2d());
+        let skin = mesh_node.skin().unwrap();
+        let reader = skin.reader(|b| Some(&buffers[b.index()]));
+        let ibm: Vec<Mat4> =
+            reader.read_inverse_bind_matrices().unwrap().map(|c| Mat4::from_cols_array_2d(&c)).collect();
+        let prim = mesh_node.mesh().unwrap().primitives().next().unwrap();
+        assert!(prim.material().index().is_some());
+        let r = prim.reader(|b| Some(&buffers[b.index()]));
+        let pos: Vec<Vec3> = r.read_positions().unwrap().map(Vec3::from_array).collect();
+        let normals: Vec<Vec3> = r.read_normals().unwrap().map(Vec3::from_array).collect();
+        let joints: Vec<[u16; 4]> = r.read_joints(0).unwrap().into_u16().collect();
+        let weights: Vec<[f32; 4]> = r.read_weights(0).unwrap().into_f32().collect();
+        let indices: Vec<u32> = r.read_indices().unwrap().into_u32().collect();
+        assert_eq!(
+            (pos.len(), normals.len(), joints.len(), weights.len()),
+            (pos.len(), pos.len(), pos.len(), pos.len())
+        );
+        assert!(indices.len() % 3 == 0 && indices.iter().all(|&i| (i as usize) < pos.len()));
+        assert!(weights.iter().all(|w| *w == [1.0, 0.0, 0.0, 0.0]));
+        assert!(normals.iter().all(|n| (n.length() - 1.0).abs() < 1e-5));
+        // Outward winding: each triangle's normal agrees with its vertices' normals.
+        for t in indices.chunks(3) {
+            let [a, b, c] = [0, 1, 2].map(|k| pos[t[k] as usize]);
+            let n = (b - a).cross(c - a);
+            if n.length() > 1e-9 {
+                assert!(n.dot(normals[t[0] as usize] + normals[t[1] as usize] + normals[t[2] as usize]) > 0.0);
+            }
+        }
+        let skel = &m.skeleton;
+        let (_, _, globals) = import_globals(&bytes);
+        for f in [0, 17, 44] {
+            let g = &globals[f];
+            let skinned: Vec<Vec3> = pos
+                .iter()
+                .zip(&joints)
+                .map(|(p, j)| (g[j[0] as usize] * ibm[j[0] as usize]).transform_point3(*p))
+                .collect();
+            // Every capsule's vertices lie at its radius from the posed bone: 2 poles and
+            // 2 × RINGS rings of AROUND vertices on each bone.
+            for (j, joint) in skel.joints.iter().enumerate() {
+                let Some(p) = joint.parent else { continue };
+                let (a, b) = (g[p].w_axis.truncate(), g[j].w_axis.truncate());
+                let radius = bone_radius(a.distance(b));
+                let on_surface = skinned
+                    .iter()
+                    .zip(&joints)
+                    .filter(|(v, jt)| jt[0] as usize == p && (segment_distance(**v, a, b) - radius).abs() < 1e-4)
+                    .count();
+                assert!(on_surface >= 2 + 2 * RINGS * AROUND, "frame {f} bone {}: {on_surface}", joint.name);
+            }
+            // The head's sphere sits on the posed head joint.
+            let head = skel.index_of("Head").unwrap();
+            let h = g[head].w_axis.truncate();
+            assert!(skinned.iter().any(|v| (v.distance(h) - 0.1).abs() < 1e-4), "frame {f}");
+        }
+    }
+
     #[test]
     fn options_and_errors() {
         let m = wave(1);
         let bytes = motion_to_glb(&m, &GltfOptions { y_up: false, skin: false, ..Default::default() }).unwrap();
         let g = ::gltf::Gltf::from_slice(&bytes).unwrap();
         assert_eq!(g.skins().count(), 0);
+        // No skin, no mesh: the mesh needs the skin.
+        assert_eq!(g.meshes().count(), 0);
         assert_eq!(g.nodes().count(), 23);
+        let with_mesh = ::gltf::Gltf::from_slice(&motion_to_glb(&m, &GltfOptions::default()).unwrap()).unwrap();
+        assert_eq!((with_mesh.meshes().count(), with_mesh.nodes().count()), (1, 25));
         assert_eq!(g.default_scene().unwrap().nodes().next().unwrap().name(), Some("Pelvis"));
         let empty = Motion::new(m.skeleton.clone(), m.offsets.clone(), 30.0, vec![], vec![]).unwrap();
         assert_eq!(motion_to_glb(&empty, &GltfOptions::default()).unwrap_err().kind(), Some(ErrorKind::Empty));
@@ -519,8 +791,9 @@ mod tests {
     #[test]
     fn read_glb_round_trips_positions() {
         let m = wave(12);
-        for y_up in [true, false] {
-            let bytes = motion_to_glb(&m, &GltfOptions { y_up, ..Default::default() }).unwrap();
+        // With and without the body mesh: files from before it had none.
+        for (y_up, mesh) in [(true, true), (false, true), (true, false), (false, false)] {
+            let bytes = motion_to_glb(&m, &GltfOptions { y_up, mesh, ..Default::default() }).unwrap();
             let back = glb_to_motion(&bytes, Path::new("wave.glb")).unwrap();
             assert_eq!(back.frames(), 12);
             assert!((back.fps - 30.0).abs() < 1e-3, "{}", back.fps);
@@ -530,7 +803,7 @@ mod tests {
             // Without the axis node the file reads as Y up: turned +90° about X.
             let c = if y_up { Quat::IDENTITY } else { Quat::from_rotation_x(std::f32::consts::FRAC_PI_2) };
             let worst = a.iter().zip(&b).map(|(x, y)| (c * *x).distance(*y)).fold(0.0, f32::max);
-            assert!(worst < 1e-5, "y_up {y_up}: {worst}");
+            assert!(worst < 1e-5, "y_up {y_up} mesh {mesh}: {worst}");
         }
     }
 
