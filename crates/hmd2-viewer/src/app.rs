@@ -8,7 +8,7 @@ use std::sync::Arc;
 use egui::{Key, RichText};
 use hmd2_voxel::VoxelGrid;
 
-use crate::camera::OrbitCamera;
+use crate::camera::{CameraPreset, OrbitCamera};
 use crate::generate::{GenerateRequest, GenerationJob};
 use crate::recording::{foot_contacts, frame_metrics, load_motion_file, Body, Recording};
 use crate::render::{DrawList, FrameParams, PointVertex, SceneRenderer};
@@ -17,6 +17,7 @@ use crate::scene::{build_scene, frame_params, ViewSettings};
 /// What the viewer opens at start.
 #[derive(Debug, Clone, Default)]
 pub struct ViewerOptions {
+    /// A sequence folder to open.
     pub sequence: Option<PathBuf>,
     /// A model package to generate the body with (default: the shipped model, when no motion).
     pub model: Option<PathBuf>,
@@ -33,7 +34,8 @@ pub const SHORTCUTS: &[(&str, &str)] = &[
     ("Shift + Left / Right", "one second back / forward"),
     ("Home / End", "first / last frame"),
     ("F", "follow the head on / off"),
-    ("R", "reset the camera to frame the body"),
+    ("R", "reset the camera to frame the body (the current preset)"),
+    ("1 / 2 / 3 / 4", "camera preset: orbit / side (feet on the floor) / front / top"),
     ("H or F1", "this help"),
     ("drag", "orbit"),
     ("right or middle drag", "pan"),
@@ -45,22 +47,35 @@ pub const SPEEDS: &[f32] = &[0.25, 0.5, 1.0, 2.0, 4.0];
 
 /// The viewer's state.
 pub struct ViewerApp {
+    /// The open sequence.
     pub recording: Option<Recording>,
     /// The shown bodies (samples) and where they came from.
     pub bodies: Vec<Body>,
+    /// Where [`Self::bodies`] came from (a file, a model), for the side panel.
     pub bodies_source: String,
+    /// Layers, point filter, the selected sample.
     pub settings: ViewSettings,
+    /// The 3D view's camera.
     pub camera: OrbitCamera,
+    /// The preset the camera was last placed by (R re-applies it).
+    pub camera_preset: CameraPreset,
+    /// Keep the camera's target under the head as the frame changes (F).
     pub follow_head: bool,
     /// Current 60 Hz frame of the recording.
     pub frame: usize,
+    /// Whether playback runs.
     pub playing: bool,
+    /// Playback speed (one of [`SPEEDS`]).
     pub speed: f32,
     play_clock_s: f64,
+    /// Whether the help window is open (H, F1).
     pub show_help: bool,
+    /// Errors for the side panel, oldest first.
     pub errors: Vec<String>,
+    /// The last status line (what was opened, generated, written).
     pub status: String,
     job: Option<GenerationJob>,
+    /// The settings of the next generation (the Generate section).
     pub request: GenerateRequest,
     model_text: String,
     sequence_text: String,
@@ -87,6 +102,7 @@ impl ViewerApp {
             bodies_source: String::new(),
             settings: ViewSettings::default(),
             camera: OrbitCamera::framing(&hmd2_core::Iso3::IDENTITY),
+            camera_preset: CameraPreset::default(),
             follow_head: false,
             frame: 0,
             playing: false,
@@ -122,7 +138,7 @@ impl ViewerApp {
         self.sequence_text = path.display().to_string();
         match Recording::load(path) {
             Ok(rec) => {
-                self.camera = OrbitCamera::framing(&rec.T_world_head[0]);
+                self.camera = self.camera_preset.camera(&rec.T_world_head[0], rec.floor_z);
                 self.frame = 0;
                 self.play_clock_s = 0.0;
                 self.voxel_cache = None;
@@ -151,7 +167,8 @@ impl ViewerApp {
         }
     }
 
-    /// Reads the manifest of the package in the model field into [`Self::model_info`].
+    /// Reads the manifest of the package in the model field into the one-line description shown
+    /// under it (or why the package cannot be used).
     pub fn check_model(&mut self) {
         let path = PathBuf::from(self.model_text.trim());
         self.model_info = if self.model_text.trim().is_empty() {
@@ -252,6 +269,11 @@ impl ViewerApp {
         if ctx.egui_wants_keyboard_input() {
             return;
         }
+        let preset_keys = [Key::Num1, Key::Num2, Key::Num3, Key::Num4];
+        let preset = ctx.input(|i| preset_keys.iter().position(|k| i.key_pressed(*k)));
+        if let Some(p) = preset {
+            self.set_camera_preset(CameraPreset::ALL[p]);
+        }
         let (space, left, right, home, end, shift, f, r, help) = ctx.input(|i| {
             (
                 i.key_pressed(Key::Space),
@@ -302,8 +324,15 @@ impl ViewerApp {
 
     fn reset_camera(&mut self) {
         if let Some(rec) = &self.recording {
-            self.camera = OrbitCamera::framing(&rec.T_world_head[self.frame]);
+            self.camera = self.camera_preset.camera(&rec.T_world_head[self.frame], rec.floor_z);
         }
+    }
+
+    /// Places the camera by `preset` around the body at the current frame (keys 1–4, the
+    /// Camera buttons).
+    pub fn set_camera_preset(&mut self, preset: CameraPreset) {
+        self.camera_preset = preset;
+        self.reset_camera();
     }
 
     fn side_panel(&mut self, ui: &mut egui::Ui) {
@@ -377,6 +406,15 @@ impl ViewerApp {
                 ui.add(egui::Slider::new(&mut self.settings.sample, 0..=n).text("sample"));
             }
             ui.checkbox(&mut self.follow_head, "Follow the head (F)");
+            ui.horizontal(|ui| {
+                ui.label("Camera");
+                for (k, p) in CameraPreset::ALL.into_iter().enumerate() {
+                    let button = ui.selectable_label(self.camera_preset == p, p.name());
+                    if button.on_hover_text(format!("key {}", k + 1)).clicked() {
+                        self.set_camera_preset(p);
+                    }
+                }
+            });
 
             self.metrics_ui(ui);
             self.generate_ui(ui);

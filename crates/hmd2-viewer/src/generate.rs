@@ -17,6 +17,7 @@ use crate::recording::{Body, Recording};
 /// What to generate.
 #[derive(Debug, Clone, PartialEq)]
 pub struct GenerateRequest {
+    /// The model package folder.
     pub model: PathBuf,
     /// Latency h (frames); clamped to 3T/4 when larger than the window, as `hmd2 infer` does.
     pub latency: usize,
@@ -24,10 +25,13 @@ pub struct GenerateRequest {
     pub steps: Option<usize>,
     /// Samples K.
     pub samples: usize,
+    /// Seed of the sampler's noise.
     pub seed: u64,
 }
 
 impl GenerateRequest {
+    /// A request for `model` with the offline defaults: `hmd2 infer`'s latency
+    /// (`DEFAULT_OFFLINE_LATENCY`), the package's steps, one sample, seed 0.
     pub fn new(model: PathBuf) -> Self {
         Self { model, latency: DEFAULT_OFFLINE_LATENCY, steps: None, samples: 1, seed: 0 }
     }
@@ -36,11 +40,17 @@ impl GenerateRequest {
 /// A finished generation.
 #[derive(Debug, Clone)]
 pub struct Generated {
+    /// One body per sample.
     pub bodies: Vec<Body>,
+    /// The package's name (its manifest).
     pub model_name: String,
+    /// The latency h used (frames), after clamping.
     pub latency: usize,
+    /// The DDIM steps used.
     pub steps: usize,
+    /// Whether the point-cloud condition was used (the package has it and points were given).
     pub used_pc: bool,
+    /// Wall time of the generation (s).
     pub wall_s: f64,
 }
 
@@ -81,6 +91,7 @@ pub struct GenerationJob {
     done: Arc<AtomicUsize>,
     total: Arc<AtomicUsize>,
     rx: mpsc::Receiver<Result<Generated>>,
+    /// What is being generated.
     pub request: GenerateRequest,
 }
 

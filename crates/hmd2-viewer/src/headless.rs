@@ -14,11 +14,14 @@ use crate::scene::{build_scene, frame_params, ViewSettings};
 /// An offscreen renderer on the first adapter wgpu offers (`WGPU_BACKEND`, `WGPU_ADAPTER_NAME`
 /// are respected, as in hmd2-voxel).
 pub struct Headless {
+    /// The device and queue.
     pub gpu: GpuContext,
+    /// The 3D view's renderer (the window's code).
     pub renderer: SceneRenderer,
 }
 
 impl Headless {
+    /// Opens the adapter and builds the renderer.
     pub fn new() -> Result<Self> {
         let gpu = GpuContext::new()?;
         let renderer = SceneRenderer::new(gpu.device(), None);
@@ -48,10 +51,53 @@ impl Headless {
         self.renderer.render_to_image(self.gpu.device(), self.gpu.queue(), size, &params, &draw)
     }
 
+    /// The adapter's name and backend, e.g. "llvmpipe (…) (Vulkan)".
     pub fn adapter_name(&self) -> String {
         let info = self.gpu.adapter_info();
         format!("{} ({:?})", info.name, info.backend)
     }
+}
+
+/// Sets `XDG_RUNTIME_DIR` to a private directory when it is unset or not an absolute path, and
+/// returns that directory (`None`: left as it was).
+///
+/// Mesa's Vulkan device-select layer opens a Wayland connection while wgpu enumerates adapters;
+/// without a valid `XDG_RUNTIME_DIR` libwayland prints "error: XDG_RUNTIME_DIR is invalid or not
+/// set in the environment." on every headless or X11 run, which reads like a failure but is not.
+/// With a valid (empty) directory the connection just finds no compositor, silently. The
+/// directory is `$TMPDIR/hmd2-viewer-runtime-<uid>`, mode 0700, reused across runs; one that
+/// exists but is not a directory of this user with mode 0700 is not used.
+///
+/// Call it first thing in `main`, before any thread starts: it changes the environment.
+pub fn ensure_xdg_runtime_dir() -> Option<std::path::PathBuf> {
+    let valid = std::env::var_os("XDG_RUNTIME_DIR").is_some_and(|d| Path::new(&d).is_absolute());
+    if valid {
+        return None;
+    }
+    let dir = private_runtime_dir()?;
+    std::env::set_var("XDG_RUNTIME_DIR", &dir);
+    Some(dir)
+}
+
+#[cfg(unix)]
+fn private_runtime_dir() -> Option<std::path::PathBuf> {
+    use std::os::unix::fs::{DirBuilderExt, MetadataExt};
+    // The owner of /proc/self is this process's user (Linux); elsewhere the home directory's.
+    let uid = std::fs::metadata("/proc/self").ok().or_else(|| std::fs::metadata(std::env::var_os("HOME")?).ok())?.uid();
+    let dir = std::env::temp_dir().join(format!("hmd2-viewer-runtime-{uid}"));
+    match std::fs::DirBuilder::new().mode(0o700).create(&dir) {
+        Ok(()) => {}
+        Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {}
+        Err(_) => return None,
+    }
+    // Not a symlink, ours, private: anything else could be someone else's socket directory.
+    let m = std::fs::symlink_metadata(&dir).ok()?;
+    (m.is_dir() && m.uid() == uid && m.mode() & 0o777 == 0o700).then_some(dir)
+}
+
+#[cfg(not(unix))]
+fn private_runtime_dir() -> Option<std::path::PathBuf> {
+    None
 }
 
 /// Writes an image as PNG.

@@ -15,6 +15,8 @@
 //! runs in 60 Hz frames of the trajectory; a body is shown at the frame nearest in time
 //! (`round(t · fps)`), so motions at other rates line up. Colours are sRGB.
 
+#![warn(missing_docs)]
+
 pub mod app;
 pub mod camera;
 pub mod error;

@@ -1,11 +1,13 @@
 //! `hmd2-viewer [SEQ] [--model DIR] [--motion FILE]`: the desktop replay window, or with
-//! `--screenshot OUT.png --frame N [--size WxH]` one frame rendered headless to a PNG.
+//! `--screenshot OUT.png --frame N [--size WxH] [--camera PRESET]` one frame rendered headless to
+//! a PNG.
 
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
 use clap::Parser;
-use hmd2_viewer::headless::{save_png, Headless};
+use hmd2_viewer::camera::CameraPreset;
+use hmd2_viewer::headless::{ensure_xdg_runtime_dir, save_png, Headless};
 use hmd2_viewer::recording::{load_motion_file, Recording};
 use hmd2_viewer::scene::ViewSettings;
 use hmd2_viewer::{ViewerApp, ViewerOptions};
@@ -36,6 +38,9 @@ struct Args {
     /// Screenshot: show the voxel grid around the head.
     #[arg(long)]
     voxels: bool,
+    /// Screenshot: where the camera looks from (the window's keys 1–4).
+    #[arg(long, value_enum, default_value_t = CameraPreset::Orbit)]
+    camera: CameraPreset,
 }
 
 fn parse_size(s: &str) -> Result<[u32; 2]> {
@@ -73,12 +78,14 @@ fn screenshot(a: &Args, out: &Path) -> Result<()> {
     let mut settings = ViewSettings::default();
     settings.layers.all_samples = bodies.len() > 1;
     settings.layers.voxels = a.voxels;
+    let camera =
+        rec.T_world_head.get(a.frame.min(rec.frames().saturating_sub(1))).map(|t| a.camera.camera(t, rec.floor_z));
     let mut headless = Headless::new()?;
     let t0 = std::time::Instant::now();
-    let image = headless.render(&rec, &bodies, a.frame, size, &settings, None)?;
+    let image = headless.render(&rec, &bodies, a.frame, size, &settings, camera.as_ref())?;
     save_png(&image, out)?;
     println!(
-        "{}: frame {} of {} ({} points, {} bodies) at {}x{} on {} in {:.0} ms",
+        "{}: frame {} of {} ({} points, {} bodies) at {}x{}, {} camera, on {} in {:.0} ms",
         out.display(),
         a.frame.min(rec.frames() - 1),
         rec.name,
@@ -86,6 +93,7 @@ fn screenshot(a: &Args, out: &Path) -> Result<()> {
         bodies.len() + rec.ground_truth.is_some() as usize,
         size[0],
         size[1],
+        a.camera,
         headless.adapter_name(),
         t0.elapsed().as_secs_f64() * 1e3
     );

@@ -18,21 +18,25 @@ use crate::render::PointVertex;
 pub struct Body {
     /// What the UI calls it ("ground truth", "sample 0", a file name).
     pub label: String,
+    /// The motion (skeleton, rotations, root path).
     pub motion: Motion,
     /// `frames × joints` global positions.
     pub positions: Vec<Vec3>,
 }
 
 impl Body {
+    /// A body from a motion (its global positions computed once).
     pub fn new(label: impl Into<String>, motion: Motion) -> Self {
         let positions = motion.global_positions();
         Self { label: label.into(), motion, positions }
     }
 
+    /// Frames of the motion (at its own rate).
     pub fn frames(&self) -> usize {
         self.motion.frames()
     }
 
+    /// Joints of the skeleton.
     pub fn joints(&self) -> usize {
         self.motion.joints()
     }
@@ -66,7 +70,9 @@ impl Body {
 pub struct Recording {
     /// Unique per loaded recording ([`Recording::new_id`]): the renderer uploads the points once per id.
     pub id: u64,
+    /// The sequence's name (its folder name).
     pub name: String,
+    /// The sequence folder.
     pub root: PathBuf,
     /// 60 Hz frame times (s from the first trajectory sample).
     pub times_s: Vec<f64>,
@@ -139,6 +145,7 @@ impl Recording {
         self.T_world_head.len()
     }
 
+    /// Time of the last frame (s from the first).
     pub fn duration_s(&self) -> f64 {
         self.times_s.last().copied().unwrap_or(0.0)
     }

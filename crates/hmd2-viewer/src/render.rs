@@ -1,6 +1,6 @@
 //! The wgpu renderer of the 3D view: pipelines built once, buffers reused and grown, the scene
 //! drawn into an offscreen colour + depth target. The window blits that target into egui's pass
-//! ([`SceneRenderer::paint_blit`]); the headless mode reads it back ([`SceneRenderer::read_back`]).
+//! ([`SceneRenderer::paint_blit`]); the headless mode reads it back ([`SceneRenderer::render_to_image`]).
 //! The same code draws both, so the screenshot test checks what users see.
 
 use glam::Mat4;
@@ -13,14 +13,18 @@ use crate::error::ViewerError;
 pub const COLOR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
 const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
 
+/// The scene pass's WGSL (points, lines, spheres).
 pub const SCENE_SHADER: &str = include_str!("../../../shaders/viewer_scene.wgsl");
+/// The WGSL that blits the offscreen target into egui's pass.
 pub const BLIT_SHADER: &str = include_str!("../../../shaders/viewer_blit.wgsl");
 
 /// One scene point: world position (m) and its SLAM uncertainties (`inv_dist_std` 1/m, `dist_std` m).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
 pub struct PointVertex {
+    /// World position (m).
     pub position: [f32; 3],
+    /// `[inv_dist_std, dist_std]`.
     pub confidence: [f32; 2],
 }
 
@@ -28,7 +32,9 @@ pub struct PointVertex {
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
 pub struct LineVertex {
+    /// World position (m).
     pub position: [f32; 3],
+    /// sRGB RGBA8.
     pub color: [u8; 4],
 }
 
@@ -36,23 +42,29 @@ pub struct LineVertex {
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
 pub struct Disc {
+    /// Centre (world, m) and radius (m).
     pub center_radius: [f32; 4],
+    /// sRGB RGBA8.
     pub color: [u8; 4],
 }
 
 /// The lines and spheres of one frame (points live on the GPU, see [`SceneRenderer::set_points`]).
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct DrawList {
+    /// Line-list vertices, two per segment.
     pub lines: Vec<LineVertex>,
+    /// Spheres.
     pub discs: Vec<Disc>,
 }
 
 impl DrawList {
+    /// Adds the segment `a`–`b`.
     pub fn line(&mut self, a: glam::Vec3, b: glam::Vec3, color: [u8; 4]) {
         self.lines.push(LineVertex { position: a.to_array(), color });
         self.lines.push(LineVertex { position: b.to_array(), color });
     }
 
+    /// Adds a sphere.
     pub fn sphere(&mut self, center: glam::Vec3, radius: f32, color: [u8; 4]) {
         self.discs.push(Disc { center_radius: [center.x, center.y, center.z, radius], color });
     }
@@ -69,6 +81,7 @@ pub struct FrameParams {
     pub point_size_px: f32,
     /// Heights (m) mapped to the ends of the colour map.
     pub height_range: (f32, f32),
+    /// Points pass when both uncertainties are below these (applied on the GPU).
     pub filter: ConfidenceFilter,
     /// Background, sRGB 0–1.
     pub background: [f32; 3],

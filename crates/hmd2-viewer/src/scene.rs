@@ -13,16 +13,21 @@ use crate::render::{DrawList, FrameParams};
 /// Layer toggles of the 3D view.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Layers {
+    /// The SLAM points.
     pub points: bool,
+    /// The whole head trajectory.
     pub trajectory: bool,
+    /// The head, its forward axis and the bright trail behind it.
     pub trail: bool,
     /// The shown (generated or loaded) body.
     pub body: bool,
     /// Every sample at once (the paper's diversity figure), not only the selected one.
     pub all_samples: bool,
+    /// The recording's ground-truth body, when it has one.
     pub ground_truth: bool,
     /// The current frame's 10×10×10 voxel grid around the head (the model's environment input).
     pub voxels: bool,
+    /// A 1 m grid at the floor height.
     pub floor_grid: bool,
 }
 
@@ -44,7 +49,9 @@ impl Default for Layers {
 /// Everything besides the camera that decides the picture.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ViewSettings {
+    /// What is drawn.
     pub layers: Layers,
+    /// Point size (px).
     pub point_size_px: f32,
     /// Points are drawn when both uncertainties are below these (the confidence-filter slider).
     pub filter: ConfidenceFilter,
@@ -52,6 +59,7 @@ pub struct ViewSettings {
     pub trail_s: f32,
     /// The selected sample.
     pub sample: usize,
+    /// Radius of the joint spheres (m).
     pub joint_radius_m: f32,
 }
 
@@ -68,6 +76,7 @@ impl Default for ViewSettings {
     }
 }
 
+/// The 3D view's background, sRGB 0–1.
 pub const BACKGROUND: [f32; 3] = [0.09, 0.10, 0.12];
 const BODY: [u8; 4] = [255, 140, 40, 255];
 const GROUND_TRUTH: [u8; 4] = [90, 220, 120, 255];

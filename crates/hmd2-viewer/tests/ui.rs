@@ -1,4 +1,5 @@
-//! The window's UI, driven by egui_kittest on lavapipe: play, a layer toggle, keyboard, errors.
+//! The window's UI, driven by egui_kittest on lavapipe: play, a layer toggle, keyboard, camera
+//! presets, errors.
 
 mod common;
 
@@ -52,6 +53,20 @@ fn play_and_a_layer_toggle_and_the_3d_view_draws() {
     h.key_press(egui::Key::Home);
     h.run_steps(1);
     assert_eq!(h.state().frame, 0);
+
+    // Camera presets: key 2 is the side view (level, the eye 0.4 m above the floor), the
+    // `orbit` button goes back to the start framing.
+    use hmd2_viewer::camera::{CameraPreset, SIDE_EYE_ABOVE_FLOOR_M};
+    let start = h.state().camera;
+    h.key_press(egui::Key::Num2);
+    h.run_steps(1);
+    let (cam, floor) = (h.state().camera, h.state().recording.as_ref().unwrap().floor_z);
+    assert_eq!(h.state().camera_preset, CameraPreset::Side);
+    assert!(cam.pitch == 0.0 && (cam.eye().z - floor - SIDE_EYE_ABOVE_FLOOR_M).abs() < 1e-5, "{cam:?}");
+    h.get_by_label("orbit").click();
+    h.run_steps(1);
+    assert_eq!(h.state().camera_preset, CameraPreset::Orbit);
+    assert_eq!(h.state().camera, start);
 
     // The help panel lists the shortcuts.
     h.key_press(egui::Key::H);
