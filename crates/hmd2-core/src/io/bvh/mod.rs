@@ -52,7 +52,8 @@
 //! `parse.rs` turns text into a [`BvhFile`] ([`parse_bvh`], [`read_bvh`]), `convert.rs` turns a
 //! [`BvhFile`] into hmd2's [`Motion`] and [`Skeleton`] ([`BvhFile::to_motion`], [`read_bvh_motion`]),
 //! and `write.rs` goes back ([`bvh_from_motion`], [`write_bvh`], [`write_bvh_file`]). Imports point
-//! one way: parse → this file, convert → parse, write → convert.
+//! one way: the three import this file (which only re-exports them), convert imports parse (to
+//! read files) and write imports convert (the axis change); nothing imports back.
 //!
 //! [`Motion`]: crate::motion::Motion
 //! [`Skeleton`]: crate::skeleton::Skeleton

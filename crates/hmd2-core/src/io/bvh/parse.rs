@@ -397,7 +397,7 @@ pub fn read_bvh(path: &Path) -> Result<BvhFile> {
 
 #[cfg(test)]
 pub(super) mod tests {
-    //! Also the fixture the sibling files' tests share ([`SMALL`], [`parse`]).
+    //! The parser's tests, and the fixture the sibling files' tests share ([`SMALL`], [`parse`]).
     use super::*;
     use crate::io::bvh::BvhOptions;
     use crate::rotation::Axis;
