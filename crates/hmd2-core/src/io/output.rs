@@ -11,6 +11,7 @@
 //! their own and go through the same two calls.
 //!
 //! ```
+//! use std::io::Write;
 //! use hmd2_core::io::output::{check_output, write_atomic, OutputError};
 //! let dir = tempfile::tempdir().unwrap();
 //! let out = dir.path().join("body.json");
@@ -22,7 +23,7 @@
 //! ```
 
 use std::fs::{self, File, OpenOptions};
-use std::io::{self, BufWriter, Write};
+use std::io::{self, BufWriter};
 use std::path::{Component, Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
 
@@ -251,6 +252,7 @@ pub(crate) fn atomic(path: &Path, write: impl FnOnce(&mut BufWriter<File>) -> io
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::io::Write;
 
     #[test]
     fn refuses_inputs_their_folders_and_existing_files() {
