@@ -100,6 +100,18 @@ impl Bin {
     fn push_f32s(&mut self, values: impl IntoIterator<Item = f32>) -> usize {
         self.push_bytes(values.into_iter().map(f32::to_le_bytes), None)
     }
+
+    /// `values` as u16, the view exactly `2 · len` bytes long.
+    fn push_u16s(&mut self, values: &[u16], target: Option<json::buffer::Target>) -> usize {
+        let words = values.chunks(2).map(|c| {
+            let [a, b] = c[0].to_le_bytes();
+            let [x, y] = c.get(1).copied().unwrap_or(0).to_le_bytes();
+            [a, b, x, y]
+        });
+        let view = self.push_bytes(words, target);
+        self.views[view].1 = 2 * values.len();
+        view
+    }
 }
 
 fn accessor(
@@ -149,8 +161,8 @@ struct BodyMesh {
 }
 
 /// Segments around a capsule and rings per half sphere.
-const AROUND: usize = 12;
-const RINGS: usize = 4;
+const AROUND: usize = 10;
+const RINGS: usize = 3;
 
 impl BodyMesh {
     /// A capsule from `a` to `b` (a sphere when they coincide) of radius `r`, bound to `joint`.
@@ -276,9 +288,17 @@ pub fn motion_to_glb(motion: &Motion, opts: &GltfOptions) -> Result<Vec<u8>> {
         );
         let weights =
             bin.push_bytes(mesh.joints.iter().flat_map(|_| [1f32, 0.0, 0.0, 0.0].map(f32::to_le_bytes)), array);
-        let indices = bin
-            .push_bytes(mesh.indices.iter().map(|i| i.to_le_bytes()), Some(json::buffer::Target::ElementArrayBuffer));
-        (mesh.positions.len(), mesh.indices.len(), (lo, hi), [positions, normals, joints, weights, indices])
+        // u16 indices while they fit (every skeleton hmd2 reads), else u32.
+        let element = Some(json::buffer::Target::ElementArrayBuffer);
+        let (indices, index_type) =
+            match mesh.indices.iter().map(|&i| u16::try_from(i)).collect::<std::result::Result<Vec<u16>, _>>() {
+                Ok(short) => (bin.push_u16s(&short, element), json::accessor::ComponentType::U16),
+                Err(_) => (
+                    bin.push_bytes(mesh.indices.iter().map(|i| i.to_le_bytes()), element),
+                    json::accessor::ComponentType::U32,
+                ),
+            };
+        (mesh.positions.len(), mesh.indices.len(), index_type, (lo, hi), [positions, normals, joints, weights, indices])
     });
 
     let buffer = root.push(json::Buffer {
@@ -383,7 +403,7 @@ pub fn motion_to_glb(motion: &Motion, opts: &GltfOptions) -> Result<Vec<u8>> {
             name: Some(skel.name.clone()),
             skeleton: Some(joint_nodes[root_index]),
         });
-        if let Some((vertices, indices, (lo, hi), [pos, nor, jnt, wgt, idx])) = mesh_views {
+        if let Some((vertices, indices, index_type, (lo, hi), [pos, nor, jnt, wgt, idx])) = mesh_views {
             use json::accessor::{ComponentType as C, Type as T};
             use json::mesh::Semantic;
             let min_max = Some((lo.to_array().to_vec(), hi.to_array().to_vec()));
@@ -393,7 +413,7 @@ pub fn motion_to_glb(motion: &Motion, opts: &GltfOptions) -> Result<Vec<u8>> {
                 (Semantic::Joints(0), typed_accessor(&mut root, views[jnt], vertices, T::Vec4, C::U16, None)),
                 (Semantic::Weights(0), typed_accessor(&mut root, views[wgt], vertices, T::Vec4, C::F32, None)),
             ];
-            let indices = typed_accessor(&mut root, views[idx], indices, T::Scalar, C::U32, None);
+            let indices = typed_accessor(&mut root, views[idx], indices, T::Scalar, index_type, None);
             let material = root.push(json::Material {
                 name: Some("hmd2_body".to_string()),
                 pbr_metallic_roughness: json::material::PbrMetallicRoughness {
