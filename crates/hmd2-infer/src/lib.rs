@@ -5,12 +5,13 @@
 //!
 //! - [`package`]: model packages (`manifest.json` + ONNX graphs), validated before use; a
 //!   package that does not match the engine is refused with a message saying what differs.
-//! - [`runtime`]: finding and loading ONNX Runtime (`ort`, `load-dynamic`; the library of the
-//!   PyPI `onnxruntime` wheel, `ORT_DYLIB_PATH` to override), sessions with one intra-op thread.
-//! - [`schedule`]: the DDIM scheduler (any step count, η), apart from the sessions.
-//! - [`session`]: the denoiser session (bound, preallocated tensors), the PC encoder and the
-//!   regressor baseline.
-//! - [`engine`]: one window of sampling with inpainting; decoding to stitched joints.
+//! - [`runtime`]: loading ONNX Runtime (`ort`, `load-dynamic`) from the file given to
+//!   [`runtime::set_library_path`] or named by `ORT_DYLIB_PATH`; sessions with one intra-op
+//!   thread.
+//! - [`engine`]: the [`Engine`] (a package's sessions: the denoiser with bound, preallocated
+//!   tensors, the PC encoder, or the regressor baseline) runs one window of DDIM with inpainting
+//!   and decodes it to stitched joints. Its building blocks (sessions, DDIM schedule, one window)
+//!   are public only with the `internals` feature, for benches and golden tests.
 //! - [`sampler`]: autoregressive inpainting with latency h (the windowing rules, including the
 //!   first-window rule) and the offline sampler for whole sequences (K seeded samples).
 //! - [`tracker`]: the streaming tracker for an XR runtime; [`scene`]: its growing point cloud.
@@ -32,6 +33,41 @@
 //! [`tracker::TrackerFeeder`] (bounded channel) and read through a [`tracker::PoseReader`]; both
 //! are `Clone + Send + Sync`. Each session uses one intra-op thread by default
 //! ([`runtime::SessionConfig`]); offline voxelisation uses rayon's pool.
+//!
+//! ## Errors
+//! Every fallible call returns [`InferError`], whose variants tell a bad argument from a bad
+//! file or package, a runtime problem, a failure of the PC feature thread and an internal bug.
+//!
+//! ## Example: a recording, offline
+//! Tell the engine where ONNX Runtime is (here: `ORT_DYLIB_PATH`, else the checkout's `.venv`),
+//! open a package and sample the body of a whole head trajectory with its scene points
+//! (`examples/offline.rs` does the same with a recording read from disk, `examples/stream.rs`
+//! streams one through the [`Tracker`]).
+//! ```
+//! # fn main() -> hmd2_infer::Result<()> {
+//! use hmd2_infer::{runtime, sample_sequence, Engine, EngineOptions, ModelPackage, OfflineInput, OfflineOptions};
+//!
+//! if std::env::var_os(runtime::ORT_DYLIB_ENV).is_none() {
+//!     let venv = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../.venv");
+//!     if let Some(lib) = runtime::find_in_venv(&venv) {
+//!         runtime::set_library_path(lib)?;
+//!     }
+//! }
+//! // The tiny test package (random weights, T = 32); a real one is `models/hmd2`.
+//! let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/tiny-diffusion");
+//! let mut engine = Engine::new(ModelPackage::open(&dir)?, &EngineOptions { samples: 2, ..Default::default() })?;
+//! // 100 frames (60 Hz) of T_world_head walking through a synthetic building.
+//! let side = hmd2_voxel::synthetic::building_side_m(5_000);
+//! let heads = hmd2_voxel::synthetic::walk(side, 100, 1);
+//! let points = hmd2_voxel::synthetic::building(5_000, 1);
+//! let input = OfflineInput { T_world_head: &heads, points: Some(&points), image: None, offsets: None };
+//! let out = sample_sequence(&mut engine, &input, &OfflineOptions { seed: 7, ..Default::default() }, |_, _| {})?;
+//! assert_eq!(out.motions.len(), 2); // K = 2 samples
+//! assert_eq!(out.motions[0].frames(), 100);
+//! assert!(out.used_pc);
+//! # Ok(())
+//! # }
+//! ```
 
 #![warn(missing_docs)]
 

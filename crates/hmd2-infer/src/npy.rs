@@ -7,8 +7,8 @@ use crate::error::{InferError, Result};
 /// Reads a float `.npy` (f32 or f64) as f32 values with its shape.
 pub fn read_npy_f32(path: &Path) -> Result<(Vec<u64>, Vec<f32>)> {
     let bytes = std::fs::read(path).map_err(InferError::io(path))?;
-    let npy = npyz::NpyFile::new(&bytes[..])
-        .map_err(|e| InferError::invalid_file(path, format!("not an .npy file: {e}")))?;
+    let npy =
+        npyz::NpyFile::new(&bytes[..]).map_err(|e| InferError::invalid_file(path, format!("not an .npy file: {e}")))?;
     let shape = npy.shape().to_vec();
     let dtype = npy.dtype();
     let bad = |e: std::io::Error| InferError::invalid_file(path, e.to_string());
@@ -20,10 +20,7 @@ pub fn read_npy_f32(path: &Path) -> Result<(Vec<u64>, Vec<f32>)> {
             npy.into_vec::<f64>().map_err(bad)?.into_iter().map(|v| v as f32).collect()
         }
         other => {
-            return Err(InferError::invalid_file(
-                path,
-                format!("dtype {:?} is not float32/float64", other.descr()),
-            ))
+            return Err(InferError::invalid_file(path, format!("dtype {:?} is not float32/float64", other.descr())))
         }
     };
     Ok((shape, data))

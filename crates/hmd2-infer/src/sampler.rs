@@ -111,7 +111,7 @@ pub(crate) struct Autoregressor {
     globals: Vec<Iso3>,
 }
 
-/// Sizes of the buffers an [`Autoregressor`] holds (for memory checks).
+/// Sizes of the window buffers of the offline sampler or the tracker (for memory checks).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct BufferSizes {
     /// Head poses buffered.
@@ -526,7 +526,10 @@ fn sample_sequence_impl(
     let offsets: Vec<Vec3> = match input.offsets {
         Some(o) if o.len() == j => o.to_vec(),
         Some(o) => {
-            return Err(InferError::invalid("OfflineInput::offsets", format!("{} bone offsets for {j} joints", o.len())));
+            return Err(InferError::invalid(
+                "OfflineInput::offsets",
+                format!("{} bone offsets for {j} joints", o.len()),
+            ));
         }
         None => skeleton.rest_offsets(),
     };

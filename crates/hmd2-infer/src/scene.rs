@@ -20,7 +20,7 @@ use hmd2_voxel::{SceneIndex, VoxelGrid};
 
 use crate::error::Result;
 
-/// Settings of a [`LiveScene`].
+/// How the tracker keeps and indexes scene points (see the module docs).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SceneConfig {
     /// Dedup grid (m); `None` keeps every point.

@@ -53,7 +53,12 @@
 //! ## Example
 //! ```
 //! # fn main() -> hmd2_infer::Result<()> {
-//! # hmd2_infer::runtime::doc_setup();
+//! # if std::env::var_os(hmd2_infer::runtime::ORT_DYLIB_ENV).is_none() {
+//! #     let venv = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../.venv");
+//! #     if let Some(lib) = hmd2_infer::runtime::find_in_venv(&venv) {
+//! #         hmd2_infer::runtime::set_library_path(lib)?;
+//! #     }
+//! # }
 //! use hmd2_infer::tracker::{HeadSample, Tracker, TrackerConfig};
 //! use hmd2_infer::{Engine, EngineOptions, ModelPackage};
 //!
@@ -292,7 +297,11 @@ impl std::fmt::Debug for PoseReader {
 enum Snapshot {
     Pose(BodyPose),
     /// Past the newest finalised frame (its time and local rotations) at a measured head.
-    Restitch { t_last: f64, locals: Vec<Quat>, head: Iso3 },
+    Restitch {
+        t_last: f64,
+        locals: Vec<Quat>,
+        head: Iso3,
+    },
 }
 
 impl PoseReader {

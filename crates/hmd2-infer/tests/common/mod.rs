@@ -3,8 +3,8 @@ use std::path::{Path, PathBuf};
 
 use hmd2_core::Iso3;
 use hmd2_infer::package::ModelPackage;
-use hmd2_infer::{Engine, EngineOptions};
 use hmd2_infer::tracker::HeadSample;
+use hmd2_infer::{Engine, EngineOptions};
 
 /// A test package folder; also points the engine at ONNX Runtime (see [`runtime`]).
 pub fn data(name: &str) -> PathBuf {
