@@ -47,6 +47,9 @@ pub enum ErrorKind {
     Syntax,
     /// An array has the wrong shape or lengths disagree.
     Shape,
+    /// A count, size, rate or span beyond a documented limit (docs/design.md §8): real data never
+    /// reaches it, and memory must stay bounded by what the input really holds.
+    Limit,
 }
 
 impl fmt::Display for ErrorKind {
@@ -60,6 +63,7 @@ impl fmt::Display for ErrorKind {
             ErrorKind::Empty => "empty",
             ErrorKind::Syntax => "syntax",
             ErrorKind::Shape => "shape",
+            ErrorKind::Limit => "beyond a limit",
         };
         f.write_str(s)
     }

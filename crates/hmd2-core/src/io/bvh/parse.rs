@@ -324,6 +324,17 @@ fn parse_motion_header(p: &mut Parser<'_>) -> Result<(usize, f64)> {
     if !(dt.is_finite() && dt > 0.0) {
         return Err(p.err(ErrorKind::NotFinite, format!("frame time {t} gives no frame rate")));
     }
+    // Motion capture runs at 1–10,000 frames/s; outside that the unit is wrong (e.g. milliseconds:
+    // `Frame Time: 33.3333` would make a 4 s clip 71 minutes long).
+    if !(MIN_FRAME_TIME_S..=MAX_FRAME_TIME_S).contains(&dt) {
+        return Err(p.err(
+            ErrorKind::Limit,
+            format!(
+                "frame time {t} s ({:.3} frames/s) is outside {MIN_FRAME_TIME_S}–{MAX_FRAME_TIME_S} s; BVH frame times are in seconds",
+                1.0 / dt
+            ),
+        ));
+    }
     let rest = p.lx.rest_of_line();
     if !rest.is_empty() {
         return Err(p.err(ErrorKind::Syntax, format!("unexpected `{rest}` after the frame time")));
@@ -331,11 +342,28 @@ fn parse_motion_header(p: &mut Parser<'_>) -> Result<(usize, f64)> {
     Ok((frames, dt))
 }
 
+/// The shortest frame time accepted (10,000 frames/s).
+pub const MIN_FRAME_TIME_S: f64 = 1e-4;
+/// The longest frame time accepted (1 frame/s).
+pub const MAX_FRAME_TIME_S: f64 = 1.0;
+
 fn parse_frames(p: &mut Parser<'_>, frames: usize, channels: usize, text_len: usize) -> Result<Vec<f32>> {
     // Never trust the header's count for the allocation: a value takes at least 2 bytes of text.
     let expected = frames.saturating_mul(channels);
     let mut values = Vec::with_capacity(expected.min(text_len / 2 + 1));
     if channels == 0 {
+        // No channels: the frames hold no values, so the text cannot vouch for their number and
+        // `Frames: 10^12` would make every later step (conversion, writing) allocate or loop that
+        // many times. Each frame must still have its line.
+        let lines = p.lx.lines.by_ref().count();
+        if frames > lines {
+            return Err(Error::data(
+                p.path,
+                Location::Line(p.lx.line + 1),
+                ErrorKind::Truncated,
+                format!("`Frames: {frames}` but the hierarchy has no channels and only {lines} lines follow"),
+            ));
+        }
         return Ok(values);
     }
     let mut read = 0usize;
@@ -522,8 +550,29 @@ Frame Time: 0.0333333
         // Empty file.
         let e = parse("  \n\n", "empty.bvh").unwrap_err();
         assert_eq!(e.kind(), Some(ErrorKind::Empty));
-        // Bad frame time.
+        // Bad frame time, and frame times in the wrong unit.
         assert_error(&SMALL.replace("0.0333333", "0"), "zero_dt.bvh", ErrorKind::NotFinite, motion_line as u64 + 2);
+        assert_error(&SMALL.replace("0.0333333", "33.3333"), "ms_dt.bvh", ErrorKind::Limit, motion_line as u64 + 2);
+        assert_error(&SMALL.replace("0.0333333", "1e300"), "huge_dt.bvh", ErrorKind::Limit, motion_line as u64 + 2);
+    }
+
+    /// A 200-byte file with no channels claiming 10^12 (or 2^62) frames once aborted the process
+    /// (a 32 TB allocation in `to_motion`, a 10^12-step loop in the writer); it is refused while
+    /// parsing, and an honest channel-less file still reads.
+    #[test]
+    fn channel_less_frames_are_bounded_by_the_text() {
+        let hierarchy = "HIERARCHY\nROOT Hips\n{\n OFFSET 0 0 0\n CHANNELS 0\n JOINT Head\n {\n  OFFSET 0 60 0\n  CHANNELS 0\n  End Site\n  {\n   OFFSET 0 10 0\n  }\n }\n}\nMOTION\n";
+        for claimed in ["1000000000000", "4611686018427387904"] {
+            let text = format!("{hierarchy}Frames: {claimed}\nFrame Time: 0.0333333\n\n");
+            let e = parse(&text, "bomb.bvh").unwrap_err();
+            assert_eq!(e.kind(), Some(ErrorKind::Truncated), "{e}");
+            assert!(e.to_string().contains("bomb.bvh") && e.to_string().contains("no channels"), "{e}");
+        }
+        let honest = format!("{hierarchy}Frames: 2\nFrame Time: 0.0333333\n\n\n");
+        let b = parse(&honest, "rest.bvh").unwrap();
+        assert_eq!((b.frames(), b.channel_count()), (2, 0));
+        let m = b.to_motion(&crate::io::bvh::BvhOptions::default()).unwrap();
+        assert_eq!(m.frames(), 2);
     }
 
     #[test]

@@ -286,25 +286,24 @@ pub fn write_bvh_file_to<W: Write>(mut w: W, file: &BvhFile) -> Result<()> {
     w.flush().map_err(io)
 }
 
-fn create(path: &Path) -> Result<Box<dyn Write>> {
-    let f = std::fs::File::create(path).map_err(|e| Error::io(path, e))?;
-    let w = std::io::BufWriter::with_capacity(1 << 16, f);
-    if path.extension().is_some_and(|e| e == "gz") {
-        Ok(Box::new(flate2::write::GzEncoder::new(w, flate2::Compression::default())))
-    } else {
-        Ok(Box::new(w))
-    }
-}
-
-/// Writes a [`BvhFile`] to `path` (gzipped when it ends in `.gz`).
+/// Writes a [`BvhFile`] to `path` (gzipped when it ends in `.gz`), atomically (docs/design.md §8):
+/// the text is made in memory, then written to a temporary file beside `path` and renamed, so a
+/// failure leaves no partial file and the previous `path` intact.
 pub fn write_bvh_file(path: &Path, file: &BvhFile) -> Result<()> {
-    let mut w = create(path)?;
-    write_bvh_file_to(&mut w, file).map_err(|e| match e {
+    let mut text = Vec::new();
+    write_bvh_file_to(&mut text, file).map_err(|e| match e {
         Error::Io { source, .. } => Error::io(path, source),
         other => other,
     })?;
-    drop(w);
-    Ok(())
+    crate::io::output::atomic(path, |w| {
+        if path.extension().is_some_and(|e| e == "gz") {
+            let mut gz = flate2::write::GzEncoder::new(w, flate2::Compression::default());
+            gz.write_all(&text)?;
+            gz.finish().map(|_| ())
+        } else {
+            w.write_all(&text)
+        }
+    })
 }
 
 /// Writes a motion as BVH in the default layout (see [`bvh_from_motion`]).
