@@ -61,10 +61,16 @@ impl Sequence {
         Ok(SequencePaths { root: root.to_path_buf(), trajectory: mps.trajectory, points: mps.points, body })
     }
 
-    /// Loads a sequence with the default calibration ([`crate::calibration::default_T_device_head`]).
+    /// Loads a sequence with the default calibration ([`crate::calibration::default_T_device_head`])
+    /// and the default [`aria::TrajectoryLimits`].
     pub fn load(root: &Path) -> Result<Self> {
+        Self::load_with_limits(root, &aria::TrajectoryLimits::default())
+    }
+
+    /// [`Sequence::load`] with other trajectory limits.
+    pub fn load_with_limits(root: &Path, limits: &aria::TrajectoryLimits) -> Result<Self> {
         let paths = Self::locate(root)?;
-        let trajectory = aria::read_trajectory(&paths.trajectory)?;
+        let trajectory = aria::read_trajectory_with_limits(&paths.trajectory, limits)?;
         let points = paths.points.as_deref().map(aria::read_points).transpose()?;
         let body = match paths.body.as_deref() {
             Some(p) => Some(crate::io::read_body(p)?),

@@ -181,13 +181,93 @@ fn finite(path: &Path, rec: &csv::StringRecord, v: f64, name: &str) -> Result<f3
     }
 }
 
-/// Reads `closed_loop_trajectory.csv` (or `.csv.gz`).
+/// Limits on a trajectory's timing (docs/design.md §8): values real recordings never reach, so
+/// that a corrupt timestamp is an error naming the file and the row instead of a multi-GB
+/// resampling buffer (a 30-day jump inside an 11 s recording once made the 60 Hz resampler
+/// allocate ~5 GB) or minutes of silent work. Each can be raised.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrajectoryLimits {
+    /// The longest gap between two consecutive rows, seconds (default 60: MPS writes ~1 kHz).
+    pub max_gap_s: f64,
+    /// The longest span from the first row to the last, seconds (default 24 h).
+    pub max_span_s: f64,
+    /// The lowest median rate, Hz (default 5): timestamps in nanoseconds read as microseconds
+    /// give a 1 kHz recording a median rate of 1 Hz.
+    pub min_median_rate_hz: f64,
+}
+
+impl Default for TrajectoryLimits {
+    fn default() -> Self {
+        Self { max_gap_s: 60.0, max_span_s: 24.0 * 3600.0, min_median_rate_hz: 5.0 }
+    }
+}
+
+/// Reads `closed_loop_trajectory.csv` (or `.csv.gz`) within the default [`TrajectoryLimits`].
 pub fn read_trajectory(path: &Path) -> Result<Trajectory> {
-    read_trajectory_from_reader(open_maybe_gz(path)?, path)
+    read_trajectory_with_limits(path, &TrajectoryLimits::default())
+}
+
+/// [`read_trajectory`] within the given limits.
+pub fn read_trajectory_with_limits(path: &Path, limits: &TrajectoryLimits) -> Result<Trajectory> {
+    let traj = read_trajectory_from_reader(open_maybe_gz(path)?, path)?;
+    check_trajectory_limits(&traj, path, limits)?;
+    Ok(traj)
+}
+
+/// Checks a trajectory's gaps, span and median rate against `limits`; errors name `path` and the
+/// 1-based CSV line of the offending row (header = line 1).
+pub fn check_trajectory_limits(traj: &Trajectory, path: &Path, limits: &TrajectoryLimits) -> Result<()> {
+    let t = &traj.timestamps_us;
+    let Some(&first) = t.first() else { return Ok(()) };
+    // Differences in 128 bits: timestamps anywhere in i64 never overflow.
+    let secs = |a: i64, b: i64| (b as i128 - a as i128) as f64 * 1e-6;
+    let line = |i: usize| Location::Line(i as u64 + 2);
+    for i in 1..t.len() {
+        let gap = secs(t[i - 1], t[i]);
+        if gap > limits.max_gap_s {
+            return Err(Error::data(
+                path,
+                line(i),
+                ErrorKind::Limit,
+                format!(
+                    "a gap of {gap:.3} s after the previous row exceeds the limit of {} s (TrajectoryLimits::max_gap_s)",
+                    limits.max_gap_s
+                ),
+            ));
+        }
+        let span = secs(first, t[i]);
+        if span > limits.max_span_s {
+            return Err(Error::data(
+                path,
+                line(i),
+                ErrorKind::Limit,
+                format!("the trajectory spans {span:.0} s, over the limit of {} s (TrajectoryLimits::max_span_s)", limits.max_span_s),
+            ));
+        }
+    }
+    if t.len() >= 3 {
+        let mut gaps: Vec<f64> = t.windows(2).map(|w| secs(w[0], w[1])).collect();
+        let mid = gaps.len() / 2;
+        let median = *gaps.select_nth_unstable_by(mid, f64::total_cmp).1;
+        let rate = 1.0 / median;
+        if rate < limits.min_median_rate_hz {
+            return Err(Error::data(
+                path,
+                Location::Field("tracking_timestamp_us".into()),
+                ErrorKind::Limit,
+                format!(
+                    "median rate {rate:.3} Hz is below {} Hz (TrajectoryLimits::min_median_rate_hz); are the timestamps in microseconds?",
+                    limits.min_median_rate_hz
+                ),
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// [`read_trajectory`] from any reader of CSV text (already decompressed); `path` only names the
-/// input in errors. For in-memory input (tests, fuzzing).
+/// input in errors. For in-memory input (tests, fuzzing). No [`TrajectoryLimits`] are applied
+/// (see [`check_trajectory_limits`]).
 pub fn read_trajectory_from_reader<R: Read>(input: R, path: &Path) -> Result<Trajectory> {
     let mut rdr = csv::ReaderBuilder::new().has_headers(true).flexible(false).from_reader(input);
     let headers = rdr.headers().map_err(|e| csv_error(path, e))?.clone();
@@ -483,6 +563,33 @@ mod tests {
         }
         let e = read_trajectory(&d.path().join("absent.csv")).unwrap_err();
         assert!(matches!(e, Error::Io { .. }));
+        // Timing limits: a 30-day jump, a 1-hour gap, nanosecond timestamps, a gap near i64::MAX.
+        let rows = |ts: &[i64]| ts.iter().map(|&t| row(t, "0")).collect::<String>();
+        let ms = |n: i64| (0..n).map(|i| i * 1000).collect::<Vec<_>>();
+        let mut jump = ms(20);
+        jump.push(30 * 86_400_000_000);
+        let mut hour = ms(20);
+        hour.push(3_600_000_000 + 19_000);
+        let ns: Vec<i64> = (0..50).map(|i| i * 1_000_000).collect(); // 1 kHz in ns, read as µs
+        let huge = vec![-9_000_000_000_000_000_000, 0, 1000];
+        for (name, ts, line) in [
+            ("jump.csv", jump, Some(22)),
+            ("hour.csv", hour, Some(22)),
+            ("ns.csv", ns, None),
+            ("huge.csv", huge, Some(3)),
+        ] {
+            let p = write(d.path(), name, &format!("{HEADER}{}", rows(&ts)));
+            let e = read_trajectory(&p).unwrap_err();
+            assert_eq!(e.kind(), Some(ErrorKind::Limit), "{name}: {e}");
+            let msg = e.to_string();
+            assert!(msg.contains(name), "{msg}");
+            if let Some(l) = line {
+                assert!(msg.contains(&format!("line {l}:")), "{name}: {msg}");
+            }
+            // Raising the limits lets the same file through.
+            let all = TrajectoryLimits { max_gap_s: f64::MAX, max_span_s: f64::MAX, min_median_rate_hz: 0.0 };
+            read_trajectory_with_limits(&p, &all).unwrap();
+        }
         // Line numbers point at the bad row.
         let p = write(d.path(), "line.csv", &format!("{HEADER}{}{}{}", row(10, "0"), row(20, "0"), row(30, "inf")));
         assert!(read_trajectory(&p).unwrap_err().to_string().contains("line 4"));
