@@ -1,28 +1,25 @@
-//! End to end: `hmd2 dataset` on a few real Bandai-Namco clips writes sequences that the engine's
-//! readers load back consistently (head trajectory = GT head, heading = walking direction, floor
-//! points at the feet), a style hold-out split and the tensors.
+//! Smoke test of `hmd2 dataset` and `hmd2 eval`: every flag is accepted and reaches the
+//! library (hmd2-data and hmd2-eval test the results themselves), the printed lines, and bad
+//! flag values are refused with a message.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
-
-use hmd2_core::glam::{Quat, Vec3};
-use hmd2_core::io::aria::ConfidenceFilter;
-use hmd2_core::{Iso3, Sequence};
 
 fn shared() -> Option<PathBuf> {
     let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/bandai-namco/dataset-2");
     p.is_dir().then_some(p)
 }
 
-const CLIPS: [&str; 4] = [
-    "dataset-2_walk_normal_001",
-    "dataset-2_walk_elderly_001",
-    "dataset-2_walk_youthful_001",
-    "dataset-2_raise-up-left-hand_normal_001",
-];
+fn hmd2() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_hmd2"))
+}
+
+fn json(path: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+}
 
 #[test]
-fn dataset_sequences_are_consistent() {
+fn dataset_and_eval_flags_work() {
     let Some(src) = shared() else {
         eprintln!("skipped: ../shared/data/bandai-namco not found");
         return;
@@ -31,150 +28,125 @@ fn dataset_sequences_are_consistent() {
     let input = tmp.path().join("in/dataset-2");
     std::fs::create_dir_all(input.join("data")).unwrap();
     std::os::unix::fs::symlink(src.join("cfg"), input.join("cfg")).unwrap();
-    for c in CLIPS {
+    for c in ["dataset-2_walk_normal_001", "dataset-2_walk_elderly_001", "dataset-2_walk_exhausted_001"] {
         for ext in ["bvh.gz", "json"] {
             std::os::unix::fs::symlink(src.join(format!("data/{c}.{ext}")), input.join(format!("data/{c}.{ext}")))
                 .unwrap();
         }
     }
     let out = tmp.path().join("out");
-    let status = Command::new(env!("CARGO_BIN_EXE_hmd2"))
+    let o = hmd2()
         .args(["dataset", "--bvh"])
         .arg(tmp.path().join("in"))
         .arg("--out")
         .arg(&out)
-        .args(["--seed", "3"])
-        .status()
+        .args(["--seed", "3", "--limit", "2", "--trajectory-noise", "--window", "60", "--stride", "20"])
+        .args(["--stoop-max-deg", "10", "--stoop-min-deg", "5", "--split", "v2"])
+        .output()
         .unwrap();
-    assert!(status.success());
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    let lines: Vec<&str> = stdout.lines().collect();
+    assert!(lines[0].starts_with("head frame (R_joint_head, xyzw) from the reference walks: ["), "{stdout}");
+    // --limit 2 spreads over the styles: elderly (test) and exhausted (val in split v2).
+    let split_path = out.join("split.json");
+    assert_eq!(lines[1], format!("wrote 2 sequences (0 train, 1 val, 1 test) and {}", split_path.display()));
+    assert!(lines[2].starts_with("tensors/val: 1 sequences, ") && lines[2].contains(" windows of 60, "), "{stdout}");
+    assert!(lines[3].starts_with("tensors/test: 1 sequences, "), "{stdout}");
+    let split = json(&split_path);
+    assert_eq!(split["version"], "v2");
+    assert_eq!(split["val"], serde_json::json!(["dataset-2_walk_exhausted_001"]));
+    let meta = json(&out.join("sequences/dataset-2_walk_elderly_001/hmd2.json"));
+    assert_eq!(meta["trajectory_noise"], true);
+    assert!((5.0..=10.0).contains(&meta["stoop_deg"].as_f64().unwrap()), "{}", meta["stoop_deg"]);
+    let bytes = std::fs::read(out.join("tensors/test/head_features.npy")).unwrap();
+    assert_eq!(npyz::NpyFile::new(&bytes[..]).unwrap().shape()[1..], [60, 18]);
 
-    let split: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("split.json")).unwrap()).unwrap();
-    assert_eq!(split["test"], serde_json::json!(["dataset-2_walk_elderly_001"]));
-    assert_eq!(split["val"], serde_json::json!(["dataset-2_walk_youthful_001"]));
-    assert_eq!(split["train"].as_array().unwrap().len(), 2);
+    // --no-tensors, and a bad value refused by the library with the flag's name.
+    let o = hmd2()
+        .args(["dataset", "--no-tensors", "--bvh"])
+        .arg(tmp.path().join("in"))
+        .arg("--out")
+        .arg(tmp.path().join("plain"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(tmp.path().join("plain/split.json").is_file() && !tmp.path().join("plain/tensors").exists());
+    let o = hmd2()
+        .args(["dataset", "--stoop-max-deg", "95", "--bvh", "x", "--out"])
+        .arg(tmp.path().join("x"))
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(stderr.contains("--stoop-max-deg") && stderr.contains("need 0 ≤ min ≤ max ≤ 90, got 0 and 95"), "{stderr}");
 
-    let dir = out.join("sequences/dataset-2_walk_normal_001");
-    let meta: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("hmd2.json")).unwrap()).unwrap();
-    let hf: Vec<f32> = meta["head_frame_xyzw"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap() as f32).collect();
-    let seq = Sequence::load(&dir).unwrap();
-    let mut body = seq.body.clone().unwrap();
-    body.skeleton.head_frame = Quat::from_xyzw(hf[0], hf[1], hf[2], hf[3]).normalize();
-
-    // The trajectory the engine reads (device × calibration) is the GT head at 60 Hz.
-    let (_, heads) = seq.T_world_head_at(60.0).unwrap();
-    let (rots, roots) = hmd2_core::resample::resample_motion(
-        &body.local_rotations,
-        &body.root_translations,
-        body.joints(),
-        body.fps,
-        60.0,
-    )
-    .unwrap();
-    let body60 = hmd2_core::Motion::new(body.skeleton.clone(), body.offsets.clone(), 60.0, rots, roots).unwrap();
-    let gt_heads = body60.T_world_head();
-    let n = heads.len().min(gt_heads.len());
-    assert!(n > 100);
-    for (a, b) in heads[..n].iter().zip(&gt_heads[..n]) {
-        assert!((a.translation - b.translation).length() < 2e-3, "{a:?} vs {b:?}");
-        assert!(hmd2_core::rotation::angle_between_rad(a.rotation, b.rotation) < 0.2f32.to_radians());
-    }
-
-    // Walking: the head's heading follows the walking direction.
-    let mut errs = Vec::new();
-    for i in 15..n - 15 {
-        let v = heads[i + 15].translation - heads[i - 15].translation;
-        let v = Vec3::new(v.x, v.y, 0.0) * 2.0;
-        if v.length() > 0.5 {
-            let h = hmd2_core::features::heading(heads[i].rotation);
-            errs.push(h.angle_to(v.truncate().normalize()).abs().to_degrees());
-        }
-    }
-    assert!(errs.len() > 30, "{} walking frames", errs.len());
-    let median = hmd2_core::metrics::percentile(&errs, 50.0);
-    assert!(median < 20.0, "median heading error {median}°");
-
-    // The floor points sit at the feet.
-    let floor = meta["floor_z_world"].as_f64().unwrap() as f32;
-    let pts = seq.points.as_ref().unwrap().filtered(ConfidenceFilter::default());
-    let near = pts.iter().filter(|p| (p.z - floor).abs() < 0.03).count();
-    assert!(near as f32 > 0.2 * pts.len() as f32, "{near} of {} filtered points within 3 cm of the floor", pts.len());
-    let feet = &body.skeleton.groups.feet;
-    let j = body.joints();
-    let low = body
-        .global_positions()
-        .chunks(j)
-        .map(|f| feet.iter().map(|&k| f[k].z).fold(f32::INFINITY, f32::min))
-        .fold(f32::INFINITY, f32::min);
-    assert!((low - floor).abs() < 0.05, "lowest foot {low}, floor {floor}");
-
-    // The first head is where the world starts (within [-1, 1]³).
-    let h0: &Iso3 = &heads[0];
-    assert!(h0.translation.abs().max_element() <= 1.0 + 1e-3);
-
-    // Tensors: shapes agree.
-    let t = out.join("tensors/train");
-    let shape = |name: &str| -> Vec<u64> {
-        let bytes = std::fs::read(t.join(name)).unwrap();
-        npyz::NpyFile::new(&bytes[..]).unwrap().shape().to_vec()
-    };
-    let hs = shape("head_features.npy");
-    let ms = shape("motion_6d.npy");
-    assert_eq!(hs[1..], [120, 18]);
-    assert_eq!(ms[..2], hs[..2]);
-    assert_eq!(ms[2], 6 * body.joints() as u64);
-    assert_eq!(shape("voxels_u8.npy")[1..], [10, 10, 10]);
-
-    // `hmd2 eval` on the test split with a tiny random package of this skeleton: the report has
-    // the documented schema. (The numbers of a random model mean nothing.)
-    let pkg = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/tiny-bandai");
-    let eval = |extra: &[&str], rep: &Path| {
-        Command::new(env!("CARGO_BIN_EXE_hmd2"))
-            .args(["eval", "--samples", "2", "--latency", "30", "--motion-encoder", "absent", "--sequences"])
+    // Every `hmd2 eval` flag, with a tiny random package (its numbers mean nothing).
+    let pkg = Path::new(env!("CARGO_MANIFEST_DIR")).join("../hmd2-eval/tests/data/tiny-bandai");
+    let rep = tmp.path().join("report");
+    let eval = |extra: &[&str]| {
+        hmd2()
+            .args(["eval", "--sequences"])
             .arg(&out)
+            .arg("--split")
+            .arg(&split_path)
             .arg("--model")
             .arg(&pkg)
             .arg("--report")
-            .arg(rep)
+            .arg(&rep)
+            .args(["--motion-encoder", "absent", "--samples", "2", "--latency", "30"])
             .args(extra)
             .output()
             .unwrap()
     };
-    let rep = tmp.path().join("report");
-    let o = eval(&[], &rep);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let r: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(rep.join("report.json")).unwrap()).unwrap();
-    let m = &r["models"][0];
-    assert_eq!(m["samples"], 2);
-    for k in ["mpjpe_cm", "hand_pe_cm", "upper_pe_cm", "lower_pe_cm", "top5_mpjpe_cm", "floor_pen_cm", "foot_sliding"] {
-        let v = &m["overall"][k];
-        assert!(v["mean"].as_f64().unwrap().is_finite() && v["std"].as_f64().unwrap() >= 0.0, "{k}: {v}");
-    }
-    assert!(m["overall"]["mpjpe_cm"]["mean"].as_f64().unwrap() > 0.0);
-    assert_eq!(m["per_sequence"].as_array().unwrap().len(), 1);
+    let o = eval(&[
+        "--subset",
+        "test",
+        "--style",
+        "dataset-2_elderly",
+        "--limit",
+        "1",
+        "--mean-of-samples",
+        "--precision",
+        "fp32",
+        "--steps",
+        "2",
+        "--guidance",
+        "1.5",
+        "--temperature",
+        "0.9",
+        "--floor-contact",
+        "--sweep-sequences",
+        "1",
+        "--sweep-samples",
+        "1",
+    ]);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{stderr}");
+    assert!(stderr.contains("warning: no FID/Diversity ("), "{stderr}");
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    let lines: Vec<&str> = stdout.lines().collect();
+    assert_eq!(lines[0], format!("loading 1 sequences from {}", out.join("sequences").display()));
+    assert!(
+        lines[1].starts_with("tiny-random-diffusion: 2 samples (their mean scored), h = 30, S = 2, w = 1.5, τ = 0.9"),
+        "{stdout}"
+    );
+    assert_eq!(
+        lines.last().copied(),
+        Some(format!("wrote {}/report.json, report.md and plots", rep.display()).as_str())
+    );
+    let r = json(&rep.join("report.json"));
+    let s = &r["settings"];
+    assert_eq!(
+        (s["precision"].as_str(), s["steps"].as_u64(), s["style"].as_str()),
+        (Some("fp32"), Some(2), Some("dataset-2_elderly"))
+    );
+    assert_eq!(r["sweeps"]["latency"].as_array().unwrap().len(), 6);
+    assert!(r["command"].as_str().unwrap().contains("--sweep-samples 1"));
     let md = std::fs::read_to_string(rep.join("report.md")).unwrap();
-    assert!(md.contains("| model |") && md.contains("## Per style"));
-    let styles = m["per_style"].as_object().unwrap();
-    assert!(!styles.is_empty());
-    for style in styles.keys() {
-        assert!(md.contains(&format!("| {style} | ")), "no row for style {style}");
-    }
+    assert!(md.contains("## Sweep: steps"));
 
-    // `--style` keeps the sequences of one style (an unknown one is refused), and
-    // `--mean-of-samples` scores one body, the mean of the K samples.
-    let style = styles.keys().next().unwrap().clone();
-    let rep2 = tmp.path().join("report-mean");
-    let o = eval(&["--style", &style, "--mean-of-samples"], &rep2);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let r2: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(rep2.join("report.json")).unwrap()).unwrap();
-    let m2 = &r2["models"][0];
-    assert_eq!((m2["samples"].as_u64(), m2["mean_of_samples"].as_bool()), (Some(2), Some(true)));
-    assert_eq!(m2["overall"]["mpjpe_cm"]["std"].as_f64(), Some(0.0), "one body: no spread over samples");
-    assert_eq!(m2["per_sequence"].as_array().unwrap().len(), 1);
-    let o = eval(&["--style", "no-such-style"], &tmp.path().join("report-none"));
+    let o = eval(&["--precision", "fp16"]);
     assert!(!o.status.success());
-    assert!(String::from_utf8_lossy(&o.stderr).contains("no-such-style"));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--precision"));
 }

@@ -152,6 +152,12 @@ impl Engine {
             ModelKind::Regressor => {
                 (Model::Regressor { session: RegressorSession::new(&package, &options.session)?, out: Vec::new() }, 1)
             }
+            ModelKind::MotionEncoder => {
+                return Err(InferError::package(
+                    &package.dir,
+                    "a motion encoder is not a body model (open it with MotionEncoder)",
+                ))
+            }
         };
         let pc_encoder =
             if package.pc_dim() > 0 { Some(PcEncoderSession::new(&package, &options.session)?) } else { None };

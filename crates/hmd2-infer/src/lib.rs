@@ -91,6 +91,7 @@ macro_rules! internal {
 
 pub mod engine;
 pub mod error;
+pub mod motion_encoder;
 pub mod npy;
 pub mod package;
 pub mod runtime;
@@ -108,6 +109,7 @@ pub mod tracker;
 
 pub use engine::{Engine, EngineOptions, Timings};
 pub use error::{InferError, Result};
+pub use motion_encoder::MotionEncoder;
 pub use package::{ModelKind, ModelPackage, Precision};
 pub use sampler::{sample_sequence, BodyFrame, OfflineInput, OfflineOptions, OfflineOutput};
 pub use tracker::{HeadSample, Tracker, TrackerConfig};

@@ -4,7 +4,7 @@
 //! inputs and outputs against what ONNX Runtime reports. A package that does not match is refused
 //! with a message that says what differs.
 //!
-//! What is checked: the format name and version; `kind` (`diffusion` or `regressor`); `fps` = 60;
+//! What is checked: the format name and version; `kind` (`diffusion`, `regressor` or `motion_encoder`); `fps` = 60;
 //! `feature_version` = [`hmd2_core::features::HEAD_FEATURES_VERSION`] and `head_dim` = 18; the
 //! skeleton (names, parents first, offsets, `head_frame_xyzw`) and `motion_dim` = 6 × joints;
 //! every graph file exists; every graph's input/output names and shapes (batch dimension dynamic,
@@ -205,6 +205,8 @@ pub enum ModelKind {
     Diffusion,
     /// A deterministic head-only baseline (one graph).
     Regressor,
+    /// The FID/Diversity feature space, not a body model ([`crate::MotionEncoder`]).
+    MotionEncoder,
 }
 
 /// Which denoiser graph runs.
@@ -277,7 +279,8 @@ impl ModelPackage {
         let kind = match m.kind.as_str() {
             "diffusion" => ModelKind::Diffusion,
             "regressor" => ModelKind::Regressor,
-            k => return Err(bad(format!("kind `{k}`: expected `diffusion` or `regressor`"))),
+            "motion_encoder" => ModelKind::MotionEncoder,
+            k => return Err(bad(format!("kind `{k}`: expected `diffusion`, `regressor` or `motion_encoder`"))),
         };
         if (m.fps - hmd2_core::ENGINE_FPS).abs() > 1e-9 {
             return Err(bad(format!("fps {} differs from the engine's {} Hz", m.fps, hmd2_core::ENGINE_FPS)));
@@ -318,6 +321,11 @@ impl ModelPackage {
         match kind {
             ModelKind::Regressor => {
                 expect_graph(dir, m, "regressor", &[("head", &[-1, t, h])], &[("motion", &[-1, t, f])])?;
+            }
+            ModelKind::MotionEncoder => {
+                let d = crate::motion_encoder::declared_feature_dim(m)
+                    .ok_or_else(|| bad("graph `motion_encoder` declares no `feature` output [-1, D]".into()))?;
+                expect_graph(dir, m, "motion_encoder", &[("motion", &[-1, t, f])], &[("feature", &[-1, d as i64])])?;
             }
             ModelKind::Diffusion => {
                 if m.conditions.pc != (m.pc_dim > 0) {

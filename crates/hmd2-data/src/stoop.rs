@@ -1,4 +1,4 @@
-//! Trunk flexion ("stoop") for `hmd2 dataset --stoop-max-deg`: bends a clip's spine forward by
+//! Trunk flexion ("stoop", [`crate::DatasetOptions::stoop_max_deg`]): bends a clip's spine forward by
 //! a constant angle and leaves the pelvis and legs untouched, so the head ends up lower and
 //! further forward while the feet stay where they were.
 //!
@@ -14,20 +14,24 @@
 //! walker lifts the gaze. A positive θ about the left axis moves the head forward (right-hand
 //! rule: +Z turns towards `left × Z`, the facing direction).
 
-use anyhow::{bail, Context};
 use hmd2_core::glam::{Quat, Vec3};
 use hmd2_core::skeleton::is_left;
 use hmd2_core::Motion;
 
+use crate::error::{DataError, Result};
+
 /// Fraction of the trunk flexion that the neck gives back (the gaze is lifted by half).
 pub const NECK_RETURN: f32 = 0.5;
 
-/// Bends the trunk of `motion` forward by `theta` radians (see the module docs).
-pub fn stoop(motion: &mut Motion, theta: f32, neck_return: f32) -> anyhow::Result<()> {
+/// Bends the trunk of `motion` forward by `theta` radians, the neck giving back
+/// `neck_return · theta` (see the module docs). Fails with [`DataError::Skeleton`] when the
+/// skeleton has no trunk joint between the pelvis and the neck, or no left/right hips.
+pub fn stoop(motion: &mut Motion, theta: f32, neck_return: f32) -> Result<()> {
     let sk = &motion.skeleton;
     let parents = sk.parents();
     let (head, pelvis) = (sk.groups.head, sk.groups.pelvis);
-    let neck = parents[head].context("the head joint has no parent")?;
+    let bad = |detail: &str| DataError::Skeleton { skeleton: sk.name.clone(), detail: detail.into() };
+    let neck = parents[head].ok_or_else(|| bad("the head joint has no parent"))?;
     // The chain pelvis → … → neck, parents first, without the pelvis.
     let mut chain = vec![neck];
     while let Some(p) = parents[*chain.last().unwrap_or(&pelvis)] {
@@ -38,17 +42,17 @@ pub fn stoop(motion: &mut Motion, theta: f32, neck_return: f32) -> anyhow::Resul
     }
     chain.reverse();
     if chain.last() != Some(&neck) || parents[chain[0]] != Some(pelvis) {
-        bail!("skeleton {}: the head is not above the pelvis", sk.name);
+        return Err(bad("the head is not above the pelvis"));
     }
     let trunk = &chain[..chain.len() - 1];
     if trunk.is_empty() {
-        bail!("skeleton {}: no trunk joint between the pelvis and the neck", sk.name);
+        return Err(bad("no trunk joint between the pelvis and the neck"));
     }
     let hip = |left: bool| {
         sk.joints.iter().enumerate().position(|(i, j)| parents[i] == Some(pelvis) && is_left(&j.name) == Some(left))
     };
     let (Some(hip_l), Some(hip_r)) = (hip(true), hip(false)) else {
-        bail!("skeleton {}: no left/right hip joints under the pelvis", sk.name);
+        return Err(bad("no left/right hip joints under the pelvis"));
     };
 
     let j = motion.joints();

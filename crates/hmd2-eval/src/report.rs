@@ -14,15 +14,27 @@ use std::path::Path;
 
 use serde::Serialize;
 
-use super::{EvalArgs, EvalSequence, ModelRun, SeqStats};
+use crate::error::{EvalError, Result};
+use crate::run::{ModelRun, SeqStats};
+use crate::sequences::EvalSequence;
+use crate::EvalConfig;
 
-#[derive(Debug, Clone, Copy, Serialize, Default)]
+/// A metric over the K samples: mean and (population) standard deviation.
+#[derive(Debug, Clone, Copy, Serialize, Default, PartialEq)]
 pub struct MeanStd {
+    /// Mean over the samples.
     pub mean: f64,
+    /// Standard deviation over the samples (0 for a deterministic model).
     pub std: f64,
 }
 
 impl MeanStd {
+    /// Mean and standard deviation of `v` (zeros for no values).
+    ///
+    /// ```
+    /// let m = hmd2_eval::report::MeanStd::of(&[1.0, 3.0]);
+    /// assert_eq!((m.mean, m.std), (2.0, 1.0));
+    /// ```
     pub fn of(v: &[f64]) -> Self {
         if v.is_empty() {
             return Self::default();
@@ -33,16 +45,21 @@ impl MeanStd {
     }
 }
 
+/// Metrics by key (see the module docs for the keys).
 pub type Metrics = BTreeMap<&'static str, MeanStd>;
 
 /// How a model was run (flattened into each model's entry of report.json).
 #[derive(Debug, Clone, Serialize)]
 pub struct RunSettings {
+    /// `diffusion` or `regressor`.
     pub kind: String,
+    /// Samples K (1 for a regressor).
     pub samples: usize,
     /// The K samples were scored as one body, their mean (`--mean-of-samples`).
     pub mean_of_samples: bool,
+    /// The latency h used (clamped to the window by the sampler).
     pub latency: usize,
+    /// DDIM steps S (1 for a regressor).
     pub steps: usize,
     /// Classifier-free guidance weight on the PC condition (1: none).
     pub guidance: f32,
@@ -54,44 +71,72 @@ pub struct RunSettings {
     pub floor_estimate_error_cm: Option<f32>,
 }
 
+/// One model's entry of `report.json`.
 #[derive(Debug, Clone, Serialize)]
 pub struct ModelReport {
+    /// The package's name.
     pub name: String,
+    /// How it was run (flattened into the entry).
     #[serde(flatten)]
     pub settings: RunSettings,
+    /// Metrics over all sequences.
     pub overall: Metrics,
+    /// Metrics per content label.
     pub per_content: BTreeMap<String, Metrics>,
+    /// Metrics per style label.
     pub per_style: BTreeMap<String, Metrics>,
+    /// A few metrics per sequence (means over the samples).
     pub per_sequence: Vec<SequenceRow>,
 }
 
+/// One sequence's row of a model's `per_sequence` (means over the samples).
 #[derive(Debug, Clone, Serialize)]
 pub struct SequenceRow {
+    /// The sequence.
     pub name: String,
+    /// Its content label.
     pub content: String,
+    /// Its style label.
     pub style: String,
+    /// Frames (60 Hz).
     pub frames: usize,
+    /// MPJPE (cm).
     pub mpjpe_cm: f64,
+    /// Hand position error (cm).
     pub hand_pe_cm: f64,
+    /// Floor penetration (cm).
     pub floor_pen_cm: f64,
 }
 
+/// One point of a sweep (latency or DDIM steps) of the first diffusion model.
 #[derive(Debug, Clone, Serialize)]
 pub struct SweepPoint {
+    /// `latency` or `steps`.
     pub parameter: &'static str,
+    /// The value asked for.
     pub value: usize,
+    /// The value the engine used (the latency is clamped to the window).
     pub used: usize,
+    /// The metrics at this point.
     pub metrics: Metrics,
 }
 
+/// `report.json` (see the module docs for the schema).
 #[derive(Debug, Clone, Serialize)]
 pub struct Report {
+    /// Schema version (1).
     pub format_version: u32,
+    /// The command line that produced it.
     pub command: String,
+    /// CPU model and core count.
     pub machine: String,
+    /// The evaluation's settings.
     pub settings: serde_json::Value,
+    /// The ground truth's own floor, foot and Diversity metrics.
     pub ground_truth: Metrics,
+    /// One entry per model, in the order given.
     pub models: Vec<ModelReport>,
+    /// `latency` and `steps` sweeps (empty without sweeps).
     pub sweeps: BTreeMap<&'static str, Vec<SweepPoint>>,
 }
 
@@ -142,6 +187,8 @@ fn feature_metrics(m: &mut Metrics, features: &[Vec<f32>], gt: &[f32], dim: usiz
     m.insert("diversity", MeanStd::of(&div));
 }
 
+/// A sweep point from a model run at `parameter` = `value` (features scored against the ground
+/// truth's `gt`, rows of `dim`).
 pub fn sweep_point(parameter: &'static str, value: usize, r: &ModelRun, gt: &[f32], dim: usize) -> SweepPoint {
     let idx: Vec<usize> = (0..r.stats.first().map_or(0, Vec::len)).collect();
     let mut metrics = metrics_of(&r.stats, &idx);
@@ -169,15 +216,16 @@ fn machine() -> String {
     format!("{cpu}, {cores} cores")
 }
 
+/// Aggregates the runs into the report (see the crate docs for the aggregation).
 pub fn build(
-    args: &EvalArgs,
+    config: &EvalConfig,
     seqs: &[EvalSequence],
     runs: &[ModelRun],
     gt_stats: &[SeqStats],
     gt_features: &[f32],
     dim: usize,
     sweeps: BTreeMap<&'static str, Vec<SweepPoint>>,
-) -> anyhow::Result<Report> {
+) -> Result<Report> {
     let all: Vec<usize> = (0..seqs.len()).collect();
     let group = |key: fn(&EvalSequence) -> &str| {
         let mut g: BTreeMap<String, Vec<usize>> = BTreeMap::new();
@@ -239,18 +287,20 @@ pub fn build(
         ground_truth.remove(k);
     }
     if dim > 0 && gt_features.len() >= 2 * dim {
-        ground_truth
-            .insert("diversity", MeanStd { mean: hmd2_core::metrics::diversity(gt_features, dim, 2000, 7)?, std: 0.0 });
+        let diversity = hmd2_core::metrics::diversity(gt_features, dim, 2000, 7)
+            .map_err(|source| EvalError::Metric { what: "Diversity of the ground truth".into(), source })?;
+        ground_truth.insert("diversity", MeanStd { mean: diversity, std: 0.0 });
     }
     let frames: usize = seqs.iter().map(|s| s.T_world_head.len()).sum();
     Ok(Report {
         format_version: 1,
-        command: std::env::args().collect::<Vec<_>>().join(" "),
+        command: config.command.clone(),
         machine: machine(),
         settings: serde_json::json!({
-            "subset": args.subset, "style": args.style, "sequences": seqs.len(), "frames": frames, "samples": args.samples,
-            "latency_requested": args.latency, "steps": args.steps, "motion_encoder": args.motion_encoder,
-            "sweep_sequences": args.sweep_sequences, "sweep_samples": args.sweep_samples, "precision": args.precision,
+            "subset": config.subset, "style": config.style, "sequences": seqs.len(), "frames": frames,
+            "samples": config.samples, "latency_requested": config.latency, "steps": config.steps,
+            "motion_encoder": config.motion_encoder, "sweep_sequences": config.sweep_sequences,
+            "sweep_samples": config.sweep_samples, "precision": crate::precision_name(config.precision),
         }),
         ground_truth,
         models,
@@ -269,9 +319,24 @@ fn cell(m: &Metrics, k: &str) -> String {
     }
 }
 
-pub fn write(dir: &Path, r: &Report) -> anyhow::Result<()> {
-    std::fs::write(dir.join("report.json"), serde_json::to_string_pretty(r)? + "\n")?;
+/// Writes `dir/report.json` and `dir/report.md`.
+pub fn write(dir: &Path, r: &Report) -> Result<()> {
+    let json_path = dir.join("report.json");
+    let json = serde_json::to_string_pretty(r).map_err(EvalError::json(&json_path))?;
+    std::fs::write(&json_path, json + "\n").map_err(EvalError::io(&json_path))?;
+    let md_path = dir.join("report.md");
+    std::fs::write(&md_path, markdown(r)).map_err(EvalError::io(&md_path))
+}
+
+/// `report.md`: the models table, top 5 %, sweeps, per style and per content.
+pub fn markdown(r: &Report) -> String {
     let mut md = String::new();
+    // fmt::Write into a String cannot fail.
+    let _ = write_markdown(&mut md, r);
+    md
+}
+
+fn write_markdown(md: &mut String, r: &Report) -> std::fmt::Result {
     writeln!(md, "# hmd2 evaluation\n")?;
     writeln!(md, "Command: `{}`  \nMachine: {}  \nSettings: {}\n", r.command, r.machine, r.settings)?;
     writeln!(md, "Lengths in cm, foot sliding in cm/s, ± = std over samples; FID/Diversity in the motion-encoder feature space.\n")?;
@@ -361,13 +426,133 @@ pub fn write(dir: &Path, r: &Report) -> anyhow::Result<()> {
             writeln!(md, "| {c} | {} |", cells.join(" | "))?;
         }
     }
-    std::fs::write(dir.join("report.md"), md)?;
     Ok(())
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::run::{sequence_stats, ModelRun};
+    use hmd2_core::glam::{Quat, Vec3};
+    use hmd2_core::{Iso3, Motion, Skeleton};
+
+    /// A standing Xsens body, `frames` frames at 60 Hz, feet on z = 0.
+    fn sequence(name: &str, content: &str, style: &str, frames: usize) -> EvalSequence {
+        let sk = Skeleton::xsens23();
+        let j = sk.len();
+        let offsets = sk.rest_offsets();
+        let gt =
+            Motion::new(sk, offsets, 60.0, vec![Quat::IDENTITY; frames * j], vec![Vec3::new(0.0, 0.0, 1.0); frames])
+                .unwrap();
+        let gt_positions = gt.global_positions();
+        EvalSequence {
+            name: name.into(),
+            content: content.into(),
+            style: style.into(),
+            T_world_head: vec![Iso3::IDENTITY; frames],
+            points: Vec::new(),
+            floor_z: hmd2_data::floor_height(&gt),
+            gt,
+            gt_positions,
+        }
+    }
+
+    /// A "model" whose sample k is the ground truth shifted by (k + 1) cm along x.
+    fn run(seqs: &[EvalSequence], samples: usize) -> ModelRun {
+        let stats = (0..samples)
+            .map(|k| {
+                let d = Vec3::X * 0.01 * (k + 1) as f32;
+                seqs.iter()
+                    .map(|s| sequence_stats(s, &s.gt_positions.iter().map(|p| *p + d).collect::<Vec<_>>()).unwrap())
+                    .collect()
+            })
+            .collect();
+        ModelRun {
+            name: "shifted".into(),
+            settings: RunSettings {
+                kind: "diffusion".into(),
+                samples,
+                mean_of_samples: false,
+                latency: 30,
+                steps: 5,
+                guidance: 1.0,
+                temperature: 1.0,
+                floor_contact: false,
+                floor_estimate_error_cm: None,
+            },
+            stats,
+            features: vec![Vec::new(); samples],
+            ms_per_frame: 1.5,
+            ms_per_denoiser_call: 0.5,
+            seconds: 2.0,
+        }
+    }
+
+    #[test]
+    fn report_has_the_documented_schema() {
+        let seqs = vec![sequence("a", "walk", "old", 90), sequence("b", "run", "tired", 30)];
+        let runs = vec![run(&seqs, 2)];
+        let gt_stats: Vec<SeqStats> = seqs.iter().map(|s| sequence_stats(s, &s.gt_positions).unwrap()).collect();
+        let mut config = EvalConfig::new("seqs", vec!["model".into()]);
+        config.command = "hmd2 eval --model model".into();
+        let r = build(&config, &seqs, &runs, &gt_stats, &[], 0, BTreeMap::new()).unwrap();
+        let v = serde_json::to_value(&r).unwrap();
+        let keys: Vec<&String> = v.as_object().unwrap().keys().collect();
+        assert_eq!(keys, ["command", "format_version", "ground_truth", "machine", "models", "settings", "sweeps"]);
+        assert_eq!(v["format_version"], 1);
+        assert_eq!(v["command"], "hmd2 eval --model model");
+        assert_eq!(v["settings"]["frames"], 120);
+        assert_eq!(v["settings"]["precision"], "auto");
+        let m = &v["models"][0];
+        for k in [
+            "name",
+            "kind",
+            "samples",
+            "mean_of_samples",
+            "latency",
+            "steps",
+            "guidance",
+            "temperature",
+            "floor_contact",
+            "floor_estimate_error_cm",
+            "overall",
+            "per_content",
+            "per_style",
+            "per_sequence",
+        ] {
+            assert!(m.get(k).is_some(), "model entry has no `{k}`");
+        }
+        // Every sample is shifted by 1 or 2 cm: MPJPE 1.5 ± 0.5 cm on every joint subset.
+        for k in ["mpjpe_cm", "hand_pe_cm", "upper_pe_cm", "lower_pe_cm", "top5_mpjpe_cm"] {
+            let x = &m["overall"][k];
+            assert!(
+                (x["mean"].as_f64().unwrap() - 1.5).abs() < 1e-4 && (x["std"].as_f64().unwrap() - 0.5).abs() < 1e-4,
+                "{k}: {x}"
+            );
+        }
+        for k in ["floor_pen_cm", "foot_sliding", "foot_floor_median_cm", "ms_per_frame", "ms_per_denoiser_call"] {
+            assert!(m["overall"][k]["mean"].as_f64().unwrap().is_finite(), "{k}");
+        }
+        assert!(m["overall"].get("fid").is_none(), "no FID without features");
+        assert_eq!(m["per_sequence"].as_array().unwrap().len(), 2);
+        assert_eq!(m["per_sequence"][0]["frames"], 90);
+        assert_eq!(m["per_style"].as_object().unwrap().keys().collect::<Vec<_>>(), ["old", "tired"]);
+        // The ground truth keeps only its own floor and foot metrics.
+        assert!(v["ground_truth"].get("mpjpe_cm").is_none() && v["ground_truth"].get("floor_pen_cm").is_some());
+
+        let md = markdown(&r);
+        assert!(md.starts_with("# hmd2 evaluation\n"));
+        assert!(md.contains("| shifted (diffusion) | 2 | 30 | 5 | 1 | 1 | 1.50 ± 0.500 |"), "{md}");
+        for row in ["| old | 1.50 ± 0.500 / 1.50 ± 0.500 |", "| walk | 1.50 ± 0.500 |", "| ground truth | | | | | | "]
+        {
+            assert!(md.contains(row), "no `{row}` in\n{md}");
+        }
+        let tmp = tempfile::tempdir().unwrap();
+        write(tmp.path(), &r).unwrap();
+        let json = std::fs::read_to_string(tmp.path().join("report.json")).unwrap();
+        assert_eq!(json, serde_json::to_string_pretty(&r).unwrap() + "\n");
+        assert_eq!(std::fs::read_to_string(tmp.path().join("report.md")).unwrap(), md);
+    }
 
     #[test]
     fn cell_drops_the_spread_of_identical_samples_only() {

@@ -26,26 +26,39 @@ use rand_distr::{Distribution, Normal};
 /// The points of a synthetic scene with their uncertainties.
 #[derive(Debug, Default, Clone)]
 pub struct SyntheticPoints {
+    /// Point positions (m, the clip frame).
     pub positions: Vec<Vec3>,
+    /// MPS `inv_dist_std` of each point (1/m).
     pub inv_dist_std: Vec<f32>,
+    /// MPS `dist_std` of each point (m).
     pub dist_std: Vec<f32>,
 }
 
 /// What the generator drew, for the sequence's JSON.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct SceneDescription {
+    /// Floor height (m, the clip frame).
     pub floor_z: f32,
+    /// The room's horizontal lower corner (m).
     pub room_min: [f32; 2],
+    /// The room's horizontal upper corner (m).
     pub room_max: [f32; 2],
+    /// Wall height above the floor (m).
     pub wall_height: f32,
+    /// The furniture boxes that were placed.
     pub furniture: Vec<Furniture>,
+    /// Number of points, outliers included.
     pub points: usize,
 }
 
+/// One furniture box of a scene.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct Furniture {
+    /// `low table`, `table` or `shelf`.
     pub kind: &'static str,
+    /// Lower corner (m, the clip frame; z = the floor).
     pub min: [f32; 3],
+    /// Upper corner (m; z = the top surface).
     pub max: [f32; 3],
 }
 

@@ -1,13 +1,19 @@
 //! PNG plots of a report (plotters, bitmap backend). Text needs a TTF font: DejaVu Sans from
 //! Debian's `fonts-dejavu-core` (`HMD2_PLOT_FONT` overrides the path); without one the plots are
-//! skipped with a warning.
+//! skipped ([`write_all`] returns `false`).
+//!
+//! Plots: `mpjpe_per_content.png` (MPJPE per content, sorted by the first model), with sweeps
+//! `error_vs_latency.png` and `error_vs_steps.png`, and `per_frame_error.png` (sample 0 of each
+//! model on the longest sequence).
 
 use std::path::Path;
 
 use plotters::prelude::*;
 
-use super::report::Report;
-use super::{EvalSequence, ModelRun};
+use crate::error::{EvalError, Result};
+use crate::report::Report;
+use crate::run::ModelRun;
+use crate::sequences::EvalSequence;
 
 const FONT_PATHS: [&str; 2] =
     ["/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf", "/usr/share/fonts/truetype/dejavu/DejaVuSansCondensed.ttf"];
@@ -121,12 +127,15 @@ fn lines(
     Ok(())
 }
 
-pub fn write_all(dir: &Path, r: &Report, seqs: &[EvalSequence], runs: &[ModelRun]) -> anyhow::Result<()> {
+/// Writes the PNG plots of a report into `dir`; `Ok(false)` when no font was found and the plots
+/// were skipped. `seqs` and `runs` are the ones the report was built from.
+pub fn write_all(dir: &Path, r: &Report, seqs: &[EvalSequence], runs: &[ModelRun]) -> Result<bool> {
     if !register_font() {
-        eprintln!("warning: no TTF font found (install fonts-dejavu-core or set HMD2_PLOT_FONT); plots skipped");
-        return Ok(());
+        return Ok(false);
     }
-    let go = |res: PlotResult, name: &str| res.map_err(|e| anyhow::anyhow!("plot {name}: {e}"));
+    let go = |res: PlotResult, name: &str| {
+        res.map_err(|e| EvalError::Plot { plot: name.to_string(), detail: e.to_string() })
+    };
     if let Some(first) = r.models.first() {
         let mut contents: Vec<(String, f64)> =
             first.per_content.iter().map(|(k, v)| (k.clone(), v["mpjpe_cm"].mean)).collect();
@@ -188,5 +197,5 @@ pub fn write_all(dir: &Path, r: &Report, seqs: &[EvalSequence], runs: &[ModelRun
             "trace",
         )?;
     }
-    Ok(())
+    Ok(true)
 }

@@ -17,9 +17,8 @@
 //! Windows start every `stride` frames; a last window is aligned with the clip's end; clips
 //! shorter than a window give one padded window (the last frame held still, `valid = 0`).
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
-use anyhow::Context;
 use hmd2_core::features::{head_features_into, HEAD_FEATURE_DIM};
 use hmd2_core::glam::Quat;
 use hmd2_core::io::aria::ConfidenceFilter;
@@ -27,6 +26,28 @@ use hmd2_core::rotation::rot6d_from_quat;
 use hmd2_core::{Iso3, Sequence, ENGINE_FPS};
 use npyz::WriterBuilder;
 use rayon::prelude::*;
+
+use crate::error::{DataError, Result};
+use crate::progress::{Progress, Shared};
+
+/// What [`export`] wrote for one split.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TensorSummary {
+    /// `train`, `val` or `test`.
+    pub split: String,
+    /// The folder written (`<out>/tensors/<split>`).
+    pub dir: PathBuf,
+    /// Sequences in the split.
+    pub sequences: usize,
+    /// Training windows (`W`).
+    pub windows: usize,
+    /// Frames per window (`T`, 60 Hz).
+    pub window: usize,
+    /// 60 Hz frames over all sequences (`F`, rows of `voxels_u8.npy`).
+    pub frames: usize,
+    /// Wall-clock time of the split's export (s).
+    pub seconds: f64,
+}
 
 /// One sequence's tensors before concatenation.
 struct SeqTensors {
@@ -42,7 +63,12 @@ struct SeqTensors {
     skeleton: hmd2_core::Skeleton,
 }
 
-/// Window start frames for a clip of `frames` frames.
+/// Window start frames for a clip of `frames` frames: every `stride` frames (at least 1), plus
+/// one aligned with the clip's end; a clip no longer than a window gives the single start 0.
+///
+/// ```
+/// assert_eq!(hmd2_data::tensors::window_starts(200, 120, 30), vec![0, 30, 60, 80]);
+/// ```
 pub fn window_starts(frames: usize, window: usize, stride: usize) -> Vec<usize> {
     if frames <= window {
         return vec![0];
@@ -55,22 +81,28 @@ pub fn window_starts(frames: usize, window: usize, stride: usize) -> Vec<usize> 
 }
 
 #[allow(non_snake_case)]
-fn sequence_tensors(dir: &Path, window: usize, stride: usize, head_frame: Quat) -> anyhow::Result<SeqTensors> {
-    let seq = Sequence::load(dir)?;
-    let (_, T_world_head) = seq.T_world_head_at(ENGINE_FPS)?;
-    let body = seq.body.as_ref().with_context(|| format!("{}: no body", dir.display()))?;
+fn sequence_tensors(dir: &Path, window: usize, stride: usize, head_frame: Quat) -> Result<SeqTensors> {
+    let core = DataError::core;
+    let seq = Sequence::load(dir).map_err(core(dir))?;
+    let (_, T_world_head) = seq.T_world_head_at(ENGINE_FPS).map_err(core(dir))?;
+    let body = seq.body.as_ref().ok_or_else(|| DataError::Content { path: dir.into(), detail: "no body".into() })?;
     let (rots, _) = hmd2_core::resample::resample_motion(
         &body.local_rotations,
         &body.root_translations,
         body.joints(),
         body.fps,
         ENGINE_FPS,
-    )?;
+    )
+    .map_err(core(dir))?;
     let j = body.joints();
     let frames = T_world_head.len().min(rots.len() / j);
+    if frames == 0 {
+        return Err(DataError::Content { path: dir.into(), detail: "no frames".into() });
+    }
     let points = seq.points.as_ref().map(|p| p.filtered(ConfidenceFilter::default())).unwrap_or_default();
-    let index = hmd2_voxel::SceneIndex::new(&points)?;
-    let grids = index.voxelize_batch(&T_world_head[..frames])?;
+    let voxel = |source| DataError::Voxel { path: dir.into(), source };
+    let index = hmd2_voxel::SceneIndex::new(&points).map_err(voxel)?;
+    let grids = index.voxelize_batch(&T_world_head[..frames]).map_err(voxel)?;
     let voxels_u8: Vec<u8> =
         grids.iter().map(|&v| (v / hmd2_voxel::TRUNCATION_M * 255.0).round().clamp(0.0, 255.0) as u8).collect();
 
@@ -89,7 +121,8 @@ fn sequence_tensors(dir: &Path, window: usize, stride: usize, head_frame: Quat) 
             local_index.push(src as i64);
             valid.push(u8::from(s + t < frames));
         }
-        let canon = head_features_into(&poses, ENGINE_FPS as f32, &mut feats).context("empty window")?;
+        let canon = head_features_into(&poses, ENGINE_FPS as f32, &mut feats)
+            .ok_or_else(|| DataError::Content { path: dir.into(), detail: "empty window".into() })?;
         head.extend_from_slice(&feats);
         let r_canon_world = Quat::from_rotation_z(-canon.yaw);
         for t in 0..window {
@@ -119,22 +152,56 @@ fn sequence_tensors(dir: &Path, window: usize, stride: usize, head_frame: Quat) 
     })
 }
 
-fn write_npy<T: npyz::Serialize + npyz::AutoSerialize + Copy>(
-    path: &Path,
-    shape: &[u64],
-    data: &[T],
-) -> anyhow::Result<()> {
-    let f =
-        std::io::BufWriter::new(std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?);
-    let mut w = npyz::WriteOptions::new().default_dtype().shape(shape).writer(f).begin_nd()?;
-    w.extend(data.iter().copied())?;
-    w.finish()?;
+fn write_npy<T: npyz::Serialize + npyz::AutoSerialize + Copy>(path: &Path, shape: &[u64], data: &[T]) -> Result<()> {
+    let io = DataError::io;
+    let f = std::io::BufWriter::new(std::fs::File::create(path).map_err(io(path))?);
+    let mut w = npyz::WriteOptions::new().default_dtype().shape(shape).writer(f).begin_nd().map_err(io(path))?;
+    w.extend(data.iter().copied()).map_err(io(path))?;
+    w.finish().map_err(io(path))?;
     Ok(())
 }
 
-/// Exports every split listed in `split_path` (see the module docs).
-pub fn export(out: &Path, split_path: &Path, window: usize, stride: usize) -> anyhow::Result<()> {
-    let split: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(split_path)?)?;
+fn write_json(path: &Path, value: &impl serde::Serialize) -> Result<()> {
+    let text = serde_json::to_string_pretty(value).map_err(DataError::json(path))?;
+    std::fs::write(path, text).map_err(DataError::io(path))
+}
+
+/// Reads and parses a JSON file.
+pub(crate) fn read_json(path: &Path) -> Result<serde_json::Value> {
+    let text = std::fs::read_to_string(path).map_err(DataError::io(path))?;
+    serde_json::from_str(&text).map_err(DataError::json(path))
+}
+
+/// `head_frame_xyzw` of a sequence's `hmd2.json`.
+fn head_frame_of(meta: &serde_json::Value, path: &Path) -> Result<Quat> {
+    let hf: Vec<f32> = meta["head_frame_xyzw"]
+        .as_array()
+        .map(|a| a.iter().filter_map(|v| v.as_f64().map(|x| x as f32)).collect())
+        .unwrap_or_default();
+    let [x, y, z, w] = hf[..] else {
+        return Err(DataError::Field { path: path.into(), detail: "`head_frame_xyzw` is not 4 numbers".into() });
+    };
+    Ok(Quat::from_xyzw(x, y, z, w).normalize())
+}
+
+/// Exports every split listed in `split_path` from the sequence folders under `out/sequences`
+/// into `out/tensors/<split>/` (see the module docs); splits without sequences are skipped.
+/// Reports one `tensors/<split>` stage per split to `progress` and one line per split written.
+pub fn export(
+    out: &Path,
+    split_path: &Path,
+    window: usize,
+    stride: usize,
+    progress: &mut dyn Progress,
+) -> Result<Vec<TensorSummary>> {
+    if window == 0 {
+        return Err(DataError::InvalidOption {
+            option: "window (--window)",
+            detail: "must be at least 1 frame".into(),
+        });
+    }
+    let split = read_json(split_path)?;
+    let mut summaries = Vec::new();
     for name in ["train", "val", "test"] {
         let seqs: Vec<String> = split
             .get(name)
@@ -145,32 +212,39 @@ pub fn export(out: &Path, split_path: &Path, window: usize, stride: usize) -> an
             continue;
         }
         let t0 = std::time::Instant::now();
-        let bar = indicatif::ProgressBar::new(seqs.len() as u64);
-        let parts: Vec<anyhow::Result<(SeqTensors, serde_json::Value)>> = seqs
+        progress.begin(&format!("tensors/{name}"), seqs.len());
+        let shared = Shared::new(progress);
+        let parts: Vec<Result<(SeqTensors, serde_json::Value)>> = seqs
             .par_iter()
             .map(|s| {
                 let dir = out.join("sequences").join(s);
-                let meta: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("hmd2.json"))?)?;
-                let hf = meta["head_frame_xyzw"].as_array().context("head_frame_xyzw")?;
-                let hf: Vec<f32> = hf.iter().filter_map(|v| v.as_f64().map(|x| x as f32)).collect();
-                let head_frame = Quat::from_xyzw(hf[0], hf[1], hf[2], hf[3]).normalize();
-                let r = sequence_tensors(&dir, window, stride, head_frame)
-                    .with_context(|| format!("sequence {}", dir.display()));
-                bar.inc(1);
-                r.map(|t| (t, meta))
+                let meta_path = dir.join("hmd2.json");
+                let r = read_json(&meta_path).and_then(|meta| {
+                    let head_frame = head_frame_of(&meta, &meta_path)?;
+                    sequence_tensors(&dir, window, stride, head_frame).map(|t| (t, meta))
+                });
+                shared.advance();
+                r
             })
             .collect();
-        bar.finish_and_clear();
-        let parts = parts.into_iter().collect::<anyhow::Result<Vec<_>>>()?;
+        drop(shared);
+        progress.finish();
+        let parts = parts.into_iter().collect::<Result<Vec<_>>>()?;
         let dir = out.join("tensors").join(name);
-        std::fs::create_dir_all(&dir)?;
+        std::fs::create_dir_all(&dir).map_err(DataError::io(&dir))?;
         let j = parts[0].0.skeleton.len();
         let (mut head, mut motion, mut index, mut valid, mut wseq, mut voxels, mut offsets) =
             (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
         let mut listing = Vec::new();
         let mut first_row = 0i64;
         for (i, (t, meta)) in parts.iter().enumerate() {
-            anyhow::ensure!(t.skeleton.len() == j, "{}: {} joints, expected {j}", t.name, t.skeleton.len());
+            if t.skeleton.len() != j {
+                return Err(DataError::SkeletonMismatch {
+                    sequence: t.name.clone(),
+                    joints: t.skeleton.len(),
+                    expected: j,
+                });
+            }
             head.extend_from_slice(&t.head);
             motion.extend_from_slice(&t.motion);
             index.extend(t.local_index.iter().map(|&k| k + first_row));
@@ -193,7 +267,7 @@ pub fn export(out: &Path, split_path: &Path, window: usize, stride: usize) -> an
         write_npy(&dir.join("window_sequence.npy"), &[w], &wseq)?;
         write_npy(&dir.join("voxels_u8.npy"), &[f, 10, 10, 10], &voxels)?;
         write_npy(&dir.join("bone_offsets.npy"), &[parts.len() as u64, j as u64, 3], &offsets)?;
-        std::fs::write(dir.join("sequences.json"), serde_json::to_string_pretty(&listing)?)?;
+        write_json(&dir.join("sequences.json"), &listing)?;
         let skel = &parts[0].0.skeleton;
         let mean_offsets: Vec<[f32; 3]> = (0..j)
             .map(|k| {
@@ -210,14 +284,23 @@ pub fn export(out: &Path, split_path: &Path, window: usize, stride: usize) -> an
             "head_frame_xyzw": hmd2_core::rotation::quat_to_xyzw(skel.head_frame),
             "groups": skel.groups,
         });
-        std::fs::write(dir.join("skeleton.json"), serde_json::to_string_pretty(&skel_json)?)?;
-        println!(
-            "tensors/{name}: {} sequences, {w} windows of {window}, {first_row} frames, in {:.1} s",
+        write_json(&dir.join("skeleton.json"), &skel_json)?;
+        let seconds = t0.elapsed().as_secs_f64();
+        progress.info(&format!(
+            "tensors/{name}: {} sequences, {w} windows of {window}, {first_row} frames, in {seconds:.1} s",
             parts.len(),
-            t0.elapsed().as_secs_f64()
-        );
+        ));
+        summaries.push(TensorSummary {
+            split: name.to_string(),
+            dir,
+            sequences: parts.len(),
+            windows: w as usize,
+            window,
+            frames: first_row as usize,
+            seconds,
+        });
     }
-    Ok(())
+    Ok(summaries)
 }
 
 #[cfg(test)]

@@ -1,0 +1,245 @@
+//! One clip → one Aria-layout sequence folder (see the crate docs for the world frame, the
+//! device pose, the noise and the seeding).
+
+use std::path::Path;
+
+use hmd2_core::glam::{Quat, Vec2, Vec3};
+use hmd2_core::io::aria::{self, PointCloud, Trajectory};
+use hmd2_core::{Iso3, Motion};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+use serde::{Deserialize, Serialize};
+
+use crate::clips::{load_clip, Clip};
+use crate::error::{DataError, Result};
+use crate::{scene, stoop};
+
+/// The per-sequence `hmd2.json`.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[allow(non_snake_case)]
+pub struct SequenceMeta {
+    /// The sequence's (and clip's) name.
+    pub name: String,
+    /// The BVH file it was built from.
+    pub source: String,
+    /// Content (activity) label.
+    pub content: String,
+    /// Style label.
+    pub style: String,
+    /// The clip's seed: the build seed ⊕ FNV-1a(clip name).
+    pub seed: u64,
+    /// The skeleton's name.
+    pub skeleton: String,
+    /// `T_device_head` used to place the device on the head (rotation xyzw, translation m).
+    pub T_device_head: IsoJson,
+    /// `T_world_clip`: the random rigid transform from the mocap frame to this world.
+    pub T_world_clip: IsoJson,
+    /// The skeleton's `head_frame` (R_joint_head, xyzw).
+    pub head_frame_xyzw: [f32; 4],
+    /// Floor height in the world frame (m).
+    pub floor_z_world: f32,
+    /// Whether SLAM-like drift and jitter were added to the device trajectory.
+    pub trajectory_noise: bool,
+    /// Trunk flexion applied to the clip (degrees, `--stoop-max-deg`); 0 for a plain clip.
+    #[serde(default)]
+    pub stoop_deg: f32,
+    /// Frames of the 60 Hz trajectory.
+    pub frames_60hz: usize,
+    /// What the scene generator drew ([`scene::SceneDescription`]).
+    pub scene: serde_json::Value,
+}
+
+/// A rigid transform as written in `hmd2.json`.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
+pub struct IsoJson {
+    /// Rotation quaternion (x, y, z, w).
+    pub xyzw: [f32; 4],
+    /// Translation (m).
+    pub translation: [f32; 3],
+}
+
+impl From<Iso3> for IsoJson {
+    fn from(t: Iso3) -> Self {
+        Self { xyzw: hmd2_core::rotation::quat_to_xyzw(t.rotation), translation: t.translation.to_array() }
+    }
+}
+
+impl From<IsoJson> for Iso3 {
+    fn from(t: IsoJson) -> Self {
+        let [x, y, z, w] = t.xyzw;
+        Iso3::new(Quat::from_xyzw(x, y, z, w).normalize(), Vec3::from_array(t.translation))
+    }
+}
+
+/// FNV-1a of a clip name: stable across platforms and Rust versions (unlike `DefaultHasher`).
+pub(crate) fn hash_name(name: &str) -> u64 {
+    name.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| (h ^ b as u64).wrapping_mul(0x100_0000_01b3))
+}
+
+/// The floor height of a motion (m, its world frame): the 5th percentile over frames of the
+/// lowest foot joint. hmd2-eval measures floor penetration against this same definition.
+pub fn floor_height(m: &Motion) -> f32 {
+    let j = m.joints();
+    let feet = &m.skeleton.groups.feet;
+    let pos = m.global_positions();
+    let lows: Vec<f32> = pos
+        .chunks(j)
+        .map(|f| feet.iter().map(|&k| f[k].z).fold(f32::INFINITY, f32::min))
+        .filter(|z| z.is_finite())
+        .collect();
+    hmd2_core::metrics::percentile(&lows, 5.0)
+}
+
+/// Builds one clip's sequence folder `seq_dir/<clip name>` and writes its `hmd2.json`.
+/// `stoop_range_deg`: the range the trunk flexion is drawn from, `None` for none.
+#[allow(non_snake_case)]
+pub(crate) fn build_sequence(
+    clip: &Clip,
+    seq_dir: &Path,
+    head_frame: Quat,
+    seed: u64,
+    noise: bool,
+    stoop_range_deg: Option<(f32, f32)>,
+) -> Result<SequenceMeta> {
+    let clip_seed = seed ^ hash_name(&clip.name);
+    let mut rng = ChaCha8Rng::seed_from_u64(clip_seed);
+    let mut motion = load_clip(&clip.path)?;
+    motion.skeleton.head_frame = head_frame;
+    let floor_clip = floor_height(&motion);
+    // Its own stream, so that every other draw matches the plain build of the same seed.
+    let stoop_deg = match stoop_range_deg {
+        Some((lo, hi)) => {
+            let deg = ChaCha8Rng::seed_from_u64(clip_seed ^ 0x5700_9000).gen_range(lo..=hi);
+            stoop::stoop(&mut motion, deg.to_radians(), stoop::NECK_RETURN)?;
+            deg
+        }
+        None => 0.0,
+    };
+
+    // World frame: random yaw; the first head position lands in [−1, 1]³.
+    let T_clip_head0 = motion
+        .T_world_head()
+        .first()
+        .copied()
+        .ok_or_else(|| DataError::Content { path: clip.path.clone(), detail: "clip has no frames".into() })?;
+    let yaw = rng.gen_range(-std::f32::consts::PI..std::f32::consts::PI);
+    let r = Quat::from_rotation_z(yaw);
+    let target = Vec3::new(rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0));
+    let T_world_clip = Iso3::new(r, target - r * T_clip_head0.translation);
+    let world_motion = motion.transformed(&T_world_clip);
+    let floor_world = floor_clip + T_world_clip.translation.z;
+
+    // The 60 Hz head and device trajectories.
+    let core = DataError::core;
+    let (rots, roots) = hmd2_core::resample::resample_motion(
+        &world_motion.local_rotations,
+        &world_motion.root_translations,
+        world_motion.joints(),
+        world_motion.fps,
+        hmd2_core::ENGINE_FPS,
+    )
+    .map_err(core(&clip.path))?;
+    let m60 =
+        Motion::new(world_motion.skeleton.clone(), world_motion.offsets.clone(), hmd2_core::ENGINE_FPS, rots, roots)
+            .map_err(core(&clip.path))?;
+    let T_world_head = m60.T_world_head();
+    let T_device_head = hmd2_core::calibration::default_T_device_head();
+    let T_head_device = T_device_head.inverse();
+    let mut T_world_device: Vec<Iso3> = T_world_head.iter().map(|t| *t * T_head_device).collect();
+    if noise {
+        add_slam_noise(&mut rng, &mut T_world_device);
+    }
+    let n = T_world_device.len();
+    let trajectory = Trajectory {
+        timestamps_us: (0..n).map(|i| (i as f64 * 1e6 / hmd2_core::ENGINE_FPS).round() as i64).collect(),
+        T_world_device,
+        quality_score: vec![1.0; n],
+        gravity_world: None,
+    };
+
+    // Points around the path, in the clip frame (floor at the true foot level), then to the world.
+    let j = motion.joints();
+    let pelvis = motion.skeleton.groups.pelvis;
+    let pos_clip = motion.global_positions();
+    let path_xy: Vec<Vec2> = pos_clip.chunks(j).map(|f| f[pelvis].truncate()).collect();
+    let heads_clip: Vec<Vec3> = motion.T_world_head().iter().map(|t| t.translation).collect();
+    let (pts, desc) = scene::synthesize(&mut rng, &path_xy, &heads_clip, floor_clip);
+    let cloud = PointCloud {
+        positions: pts.positions.iter().map(|p| T_world_clip.transform_point(*p)).collect(),
+        inv_dist_std: pts.inv_dist_std,
+        dist_std: pts.dist_std,
+    };
+
+    let dir = seq_dir.join(&clip.name);
+    let slam = dir.join("recording_head").join("mps").join("slam");
+    let body_dir = dir.join("body");
+    std::fs::create_dir_all(&slam).map_err(DataError::io(&slam))?;
+    std::fs::create_dir_all(&body_dir).map_err(DataError::io(&body_dir))?;
+    let file = slam.join("closed_loop_trajectory.csv");
+    aria::write_trajectory(&file, &trajectory).map_err(core(&file))?;
+    let file = slam.join("semidense_points.csv.gz");
+    aria::write_points(&file, &cloud).map_err(core(&file))?;
+    let file = body_dir.join("body.bvh");
+    hmd2_core::io::bvh::write_bvh(&file, &world_motion, &hmd2_core::io::bvh::BvhWriteOptions::default())
+        .map_err(core(&file))?;
+    let meta_path = dir.join("hmd2.json");
+    let meta = SequenceMeta {
+        name: clip.name.clone(),
+        source: clip.path.display().to_string(),
+        content: clip.content.clone(),
+        style: clip.style.clone(),
+        seed: clip_seed,
+        skeleton: motion.skeleton.name.clone(),
+        T_device_head: T_device_head.into(),
+        T_world_clip: T_world_clip.into(),
+        head_frame_xyzw: hmd2_core::rotation::quat_to_xyzw(head_frame),
+        floor_z_world: floor_world,
+        trajectory_noise: noise,
+        stoop_deg,
+        frames_60hz: n,
+        scene: serde_json::to_value(&desc).map_err(DataError::json(&meta_path))?,
+    };
+    let text = serde_json::to_string_pretty(&meta).map_err(DataError::json(&meta_path))?;
+    std::fs::write(&meta_path, text).map_err(DataError::io(&meta_path))?;
+    Ok(meta)
+}
+
+/// SLAM-like errors on a device trajectory: a position random walk (2 mm/√s), 0.5 mm white
+/// jitter and 0.05° rotation jitter.
+#[allow(non_snake_case)]
+fn add_slam_noise(rng: &mut ChaCha8Rng, T_world_device: &mut [Iso3]) {
+    let dt = 1.0 / hmd2_core::ENGINE_FPS as f32;
+    let drift = Normal::new(0.0f32, 0.002 * dt.sqrt()).ok();
+    let jitter = Normal::new(0.0f32, 0.0005).ok();
+    let rot = Normal::new(0.0f32, 0.05f32.to_radians()).ok();
+    let (Some(drift), Some(jitter), Some(rot)) = (drift, jitter, rot) else { return };
+    let mut walk = Vec3::ZERO;
+    for t in T_world_device.iter_mut() {
+        walk += Vec3::new(drift.sample(rng), drift.sample(rng), drift.sample(rng));
+        let j = Vec3::new(jitter.sample(rng), jitter.sample(rng), jitter.sample(rng));
+        t.translation += walk + j;
+        let axis_angle = Vec3::new(rot.sample(rng), rot.sample(rng), rot.sample(rng));
+        t.rotation = (Quat::from_scaled_axis(axis_angle) * t.rotation).normalize();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn clip_hash_is_fnv1a() {
+        // FNV-1a 64 of "" and "a" (reference values of the algorithm).
+        assert_eq!(hash_name(""), 0xcbf2_9ce4_8422_2325);
+        assert_eq!(hash_name("a"), 0xaf63_dc4c_8601_ec8c);
+    }
+
+    #[test]
+    fn iso_json_round_trips() {
+        let t = Iso3::new(Quat::from_rotation_z(0.3), Vec3::new(1.0, -2.0, 0.5));
+        let back: Iso3 = IsoJson::from(t).into();
+        assert!(back.rotation.angle_between(t.rotation) < 1e-6);
+        assert_eq!(back.translation, t.translation);
+    }
+}

@@ -1,0 +1,195 @@
+//! Running one model over the sequences and the per-sequence statistics.
+
+use std::path::Path;
+use std::time::Instant;
+
+use hmd2_core::glam::Vec3;
+use hmd2_core::metrics;
+use hmd2_infer::{
+    sample_sequence, Engine, EngineOptions, ModelKind, ModelPackage, MotionEncoder, OfflineInput, OfflineOptions,
+};
+use serde::Serialize;
+
+use crate::error::{EvalError, Result};
+use crate::report::RunSettings;
+use crate::sequences::EvalSequence;
+use crate::Progress;
+
+/// Per-sequence, per-sample statistics (lengths in cm, foot sliding in cm/s).
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct SeqStats {
+    /// Frames scored.
+    pub frames: usize,
+    /// Mean per-joint position error, all joints.
+    pub mpjpe_cm: f32,
+    /// Mean position error of the hands.
+    pub hand_pe_cm: f32,
+    /// Mean position error of the upper body.
+    pub upper_pe_cm: f32,
+    /// Mean position error of the lower body.
+    pub lower_pe_cm: f32,
+    /// 95th percentile of the per-frame MPJPE.
+    pub top5_mpjpe_cm: f32,
+    /// 95th percentile of the per-frame upper-body error.
+    pub top5_upper_pe_cm: f32,
+    /// 95th percentile of the per-frame lower-body error.
+    pub top5_lower_pe_cm: f32,
+    /// Floor penetration of the feet ([`metrics::floor_penetration_cm`]).
+    pub floor_pen_cm: f32,
+    /// Foot sliding during the ground truth's contacts ([`metrics::foot_sliding_cm_s`]).
+    pub foot_sliding_cm_s: f32,
+    /// Median over frames of |lowest foot joint − floor| (cm): do the feet stay on the floor?
+    pub foot_floor_median_cm: f32,
+    /// The per-frame MPJPE (for the trace plot).
+    #[serde(skip)]
+    pub per_frame_mpjpe_cm: Vec<f32>,
+}
+
+/// The statistics of predicted global joint positions `pred` (frames × joints, m) against a
+/// sequence's ground truth.
+pub fn sequence_stats(seq: &EvalSequence, pred: &[Vec3]) -> Result<SeqStats> {
+    let j = seq.gt.joints();
+    let g = &seq.gt.skeleton.groups;
+    let gt = &seq.gt_positions;
+    let bad = |source| EvalError::Metric { what: format!("metrics of sequence {}", seq.name), source };
+    let per = |subset: Option<&[usize]>| metrics::per_frame_error_cm(pred, gt, j, subset).map_err(bad);
+    let mp = per(None)?;
+    let up = per(Some(&g.upper))?;
+    let lo = per(Some(&g.lower))?;
+    let mean = |v: &[f32]| v.iter().map(|&x| x as f64).sum::<f64>() as f32 / v.len().max(1) as f32;
+    Ok(SeqStats {
+        frames: mp.len(),
+        mpjpe_cm: mean(&mp),
+        hand_pe_cm: metrics::mpjpe_cm(pred, gt, j, Some(&g.hands)).map_err(bad)?,
+        upper_pe_cm: mean(&up),
+        lower_pe_cm: mean(&lo),
+        top5_mpjpe_cm: metrics::percentile(&mp, 95.0),
+        top5_upper_pe_cm: metrics::percentile(&up, 95.0),
+        top5_lower_pe_cm: metrics::percentile(&lo, 95.0),
+        floor_pen_cm: metrics::floor_penetration_cm(pred, j, &g.feet, seq.floor_z).map_err(bad)?,
+        foot_sliding_cm_s: metrics::foot_sliding_cm_s(pred, gt, j, &g.feet, seq.floor_z, 60.0, Default::default())
+            .map_err(bad)?,
+        foot_floor_median_cm: {
+            let d: Vec<f32> = pred
+                .chunks(j)
+                .map(|f| 100.0 * (g.feet.iter().map(|&k| f[k].z).fold(f32::INFINITY, f32::min) - seq.floor_z).abs())
+                .collect();
+            metrics::percentile(&d, 50.0)
+        },
+        per_frame_mpjpe_cm: mp,
+    })
+}
+
+/// One model run over the sequences: per-sample, per-sequence statistics, per-sample
+/// features, and timing.
+#[derive(Debug, Clone)]
+pub struct ModelRun {
+    /// The package's name.
+    pub name: String,
+    /// How it was run.
+    pub settings: RunSettings,
+    /// `[sample][sequence]` statistics.
+    pub stats: Vec<Vec<SeqStats>>,
+    /// `[sample]` motion-encoder features (rows of the encoder's width); empty without encoder.
+    pub features: Vec<Vec<f32>>,
+    /// Wall-clock time per frame (ms), everything included.
+    pub ms_per_frame: f64,
+    /// Time per denoiser (or regressor) call (ms).
+    pub ms_per_denoiser_call: f64,
+    /// Wall-clock time of the run (s).
+    pub seconds: f64,
+}
+
+/// How to run a model (the options shared by every model of an evaluation).
+#[derive(Debug, Clone)]
+pub struct RunOptions<'a> {
+    /// Engine options (precision, steps, guidance, temperature, mean of samples).
+    pub engine: &'a EngineOptions,
+    /// Samples per diffusion model (regressors: 1).
+    pub samples: usize,
+    /// Latency h.
+    pub latency: usize,
+    /// Lift feet onto the floor found in the points.
+    pub floor_contact: bool,
+}
+
+/// Runs the model package `dir` over `seqs`: one `progress` step per sequence, features
+/// through `encoder` when there is one.
+pub fn run_model(
+    dir: &Path,
+    options: &RunOptions<'_>,
+    seqs: &[EvalSequence],
+    encoder: &mut Option<MotionEncoder>,
+    progress: &mut dyn Progress,
+) -> Result<ModelRun> {
+    let package = ModelPackage::open(dir).map_err(EvalError::model(dir))?;
+    let kind = package.kind;
+    let name = package.manifest.name.clone();
+    let k = if kind == ModelKind::Regressor { 1 } else { options.samples };
+    let mut engine =
+        Engine::new(package, &EngineOptions { samples: k, ..options.engine.clone() }).map_err(EvalError::model(dir))?;
+    let names: Vec<String> = engine.skeleton().joints.iter().map(|j| j.name.clone()).collect();
+    let t0 = Instant::now();
+    let outputs = engine.outputs();
+    let mut stats = vec![Vec::new(); outputs];
+    let mut feats = vec![Vec::new(); outputs];
+    let mut used_latency = options.latency;
+    let mut frames = 0usize;
+    let mut floor_errors = Vec::new();
+    for seq in seqs {
+        let gt_names: Vec<String> = seq.gt.skeleton.joints.iter().map(|j| j.name.clone()).collect();
+        if gt_names != names {
+            return Err(EvalError::SkeletonMismatch {
+                model: dir.to_path_buf(),
+                model_joints: names,
+                sequence: seq.name.clone(),
+                sequence_joints: gt_names,
+            });
+        }
+        let input = OfflineInput {
+            T_world_head: &seq.T_world_head,
+            points: Some(&seq.points),
+            image: None,
+            offsets: Some(&seq.gt.offsets),
+        };
+        let offline = OfflineOptions { latency: options.latency, seed: 0, floor_contact: options.floor_contact };
+        let out = sample_sequence(&mut engine, &input, &offline, |_, _| {}).map_err(EvalError::model(dir))?;
+        used_latency = out.latency;
+        if let Some((z, _)) = out.floor {
+            floor_errors.push(100.0 * (z - seq.floor_z).abs());
+        }
+        frames += seq.T_world_head.len();
+        for (s, m) in out.motions.iter().enumerate() {
+            stats[s].push(sequence_stats(seq, &m.global_positions())?);
+            if let Some(e) = encoder.as_mut() {
+                let f = e.features(&m.local_rotations, m.joints(), &seq.T_world_head).map_err(|source| {
+                    EvalError::Features { what: format!("{name}'s sample {s} of {}", seq.name), source }
+                })?;
+                feats[s].extend(f);
+            }
+        }
+        progress.advance();
+    }
+    let t = engine.timings();
+    Ok(ModelRun {
+        name,
+        settings: RunSettings {
+            kind: format!("{kind:?}").to_lowercase(),
+            samples: k,
+            mean_of_samples: engine.mean_of_samples() && k > 1,
+            latency: used_latency,
+            steps: engine.steps(),
+            guidance: engine.guidance(),
+            temperature: engine.temperature(),
+            // Applied where the sampler applied it (models with the PC condition, a floor found).
+            floor_contact: !floor_errors.is_empty(),
+            floor_estimate_error_cm: (!floor_errors.is_empty())
+                .then(|| floor_errors.iter().sum::<f32>() / floor_errors.len() as f32),
+        },
+        stats,
+        features: feats,
+        ms_per_frame: t0.elapsed().as_secs_f64() * 1e3 / frames.max(1) as f64,
+        ms_per_denoiser_call: t.denoiser.as_secs_f64() * 1e3 / t.denoiser_calls.max(1) as f64,
+        seconds: t0.elapsed().as_secs_f64(),
+    })
+}

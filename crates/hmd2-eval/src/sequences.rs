@@ -1,0 +1,226 @@
+//! The evaluation sequences: which ones (split, style, limit) and loading them.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use hmd2_core::glam::Vec3;
+use hmd2_core::io::aria::ConfidenceFilter;
+use hmd2_core::{Iso3, Motion, Sequence};
+
+use crate::error::{EvalError, Result};
+
+/// One evaluation sequence, loaded once: the measured head at 60 Hz, the filtered SLAM points
+/// and the ground-truth body resampled to 60 Hz over the same frames.
+#[allow(non_snake_case)]
+#[derive(Debug, Clone)]
+pub struct EvalSequence {
+    /// The sequence folder's name.
+    pub name: String,
+    /// Content (activity) label from `hmd2.json`, `unknown` without one.
+    pub content: String,
+    /// Style label from `hmd2.json`, `unknown` without one.
+    pub style: String,
+    /// The measured head poses (60 Hz).
+    pub T_world_head: Vec<Iso3>,
+    /// SLAM points passing the default confidence filter (m, world).
+    pub points: Vec<Vec3>,
+    /// The ground-truth body at 60 Hz (its own bone lengths).
+    pub gt: Motion,
+    /// Global joint positions of `gt`, frames × joints (m).
+    pub gt_positions: Vec<Vec3>,
+    /// The ground truth's floor height ([`hmd2_data::floor_height`], m).
+    pub floor_z: f32,
+}
+
+/// Loads one sequence folder (Aria layout with `body/`, as `hmd2 dataset` writes it).
+pub fn load_sequence(dir: &Path) -> Result<EvalSequence> {
+    let bad = |source| EvalError::Sequence { path: dir.to_path_buf(), source };
+    let seq = Sequence::load(dir).map_err(bad)?;
+    let (_, heads) = seq.T_world_head_at(hmd2_core::ENGINE_FPS).map_err(bad)?;
+    let body = seq.body.clone().ok_or_else(|| EvalError::NoGroundTruth { path: dir.to_path_buf() })?;
+    let body = body.drop_static_root().map_err(bad)?.unwrap_or(body);
+    let (rots, roots) = hmd2_core::resample::resample_motion(
+        &body.local_rotations,
+        &body.root_translations,
+        body.joints(),
+        body.fps,
+        hmd2_core::ENGINE_FPS,
+    )
+    .map_err(bad)?;
+    let n = heads.len().min(roots.len());
+    let j = body.joints();
+    let gt = Motion::new(
+        body.skeleton.clone(),
+        body.offsets.clone(),
+        hmd2_core::ENGINE_FPS,
+        rots[..n * j].to_vec(),
+        roots[..n].to_vec(),
+    )
+    .map_err(bad)?;
+    // Labels are optional: a folder of recordings without hmd2.json is evaluated as `unknown`.
+    let meta: serde_json::Value = std::fs::read_to_string(dir.join("hmd2.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str(&t).ok())
+        .unwrap_or_default();
+    let label = |k: &str| meta[k].as_str().unwrap_or("unknown").to_string();
+    let gt_positions = gt.global_positions();
+    Ok(EvalSequence {
+        name: seq.name.clone(),
+        content: label("content"),
+        style: label("style"),
+        T_world_head: heads[..n].to_vec(),
+        points: seq.points.as_ref().map(|p| p.filtered(ConfidenceFilter::default())).unwrap_or_default(),
+        floor_z: hmd2_data::floor_height(&gt),
+        gt,
+        gt_positions,
+    })
+}
+
+/// The sequences folder and the names of `subset`: `sequences` is a `hmd2 dataset` output
+/// (with `sequences/`) or a folder of sequences; the split file is `split` or `split.json`
+/// beside or above the sequences; without a split file, every sub-folder (sorted).
+pub fn split_names(sequences: &Path, split: Option<&Path>, subset: &str) -> Result<(PathBuf, Vec<String>)> {
+    let seq_dir =
+        if sequences.join("sequences").is_dir() { sequences.join("sequences") } else { sequences.to_path_buf() };
+    let split_path = split.map(Path::to_path_buf).unwrap_or_else(|| {
+        let a = sequences.join("split.json");
+        if a.is_file() {
+            a
+        } else {
+            seq_dir.join("../split.json")
+        }
+    });
+    let names: Vec<String> = if split_path.is_file() {
+        let text = std::fs::read_to_string(&split_path).map_err(EvalError::io(&split_path))?;
+        let v: serde_json::Value = serde_json::from_str(&text).map_err(EvalError::json(&split_path))?;
+        v[subset]
+            .as_array()
+            .ok_or_else(|| EvalError::NoSplitList { path: split_path.clone(), subset: subset.to_string() })?
+            .iter()
+            .filter_map(|s| s.as_str().map(String::from))
+            .collect()
+    } else {
+        let mut v: Vec<String> = std::fs::read_dir(&seq_dir)
+            .map_err(EvalError::io(&seq_dir))?
+            .filter_map(|e| e.ok())
+            .filter(|e| e.path().is_dir())
+            .map(|e| e.file_name().to_string_lossy().into_owned())
+            .collect();
+        v.sort();
+        v
+    };
+    Ok((seq_dir, names))
+}
+
+/// A label (`content`, `style`) from a sequence's `hmd2.json`; `None` when absent or unreadable.
+pub fn label_of(dir: &Path, key: &str) -> Option<String> {
+    std::fs::read_to_string(dir.join("hmd2.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+        .and_then(|v| v[key].as_str().map(String::from))
+}
+
+/// `n` sequences taken round-robin over contents (labels from each `hmd2.json`), so a limited
+/// run still covers every activity; sorted by name.
+pub fn spread_by_content(seq_dir: &Path, names: Vec<String>, n: usize) -> Vec<String> {
+    let mut by: BTreeMap<String, Vec<String>> = BTreeMap::new();
+    for name in names {
+        let content = label_of(&seq_dir.join(&name), "content").unwrap_or_default();
+        by.entry(content).or_default().push(name);
+    }
+    let mut out = Vec::new();
+    let mut i = 0;
+    while out.len() < n && by.values().any(|v| v.len() > i) {
+        for v in by.values() {
+            if out.len() < n {
+                if let Some(x) = v.get(i) {
+                    out.push(x.clone());
+                }
+            }
+        }
+        i += 1;
+    }
+    out.sort();
+    out
+}
+
+/// The sequences an evaluation runs on: `subset` of the split, sorted, filtered by `style`
+/// (before the limit), then `limit` of them spread over contents.
+pub fn select(
+    sequences: &Path,
+    split: Option<&Path>,
+    subset: &str,
+    style: Option<&str>,
+    limit: Option<usize>,
+) -> Result<(PathBuf, Vec<String>)> {
+    let (seq_dir, mut names) = split_names(sequences, split, subset)?;
+    names.sort();
+    if let Some(style) = style {
+        names.retain(|n| label_of(&seq_dir.join(n), "style").as_deref() == Some(style));
+        if names.is_empty() {
+            return Err(EvalError::NoSuchStyle { subset: subset.to_string(), style: style.to_string() });
+        }
+    }
+    if let Some(n) = limit {
+        names = spread_by_content(&seq_dir, names, n);
+    }
+    if names.is_empty() {
+        return Err(EvalError::NoSequences { dir: seq_dir });
+    }
+    Ok((seq_dir, names))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn fixture() -> tempfile::TempDir {
+        let tmp = tempfile::tempdir().unwrap();
+        let seqs = tmp.path().join("sequences");
+        for (name, content, style) in [
+            ("a", "walk", "old"),
+            ("b", "walk", "tired"),
+            ("c", "run", "old"),
+            ("d", "dance", "old"),
+            ("e", "walk", "old"),
+        ] {
+            std::fs::create_dir_all(seqs.join(name)).unwrap();
+            let meta = serde_json::json!({"content": content, "style": style});
+            std::fs::write(seqs.join(name).join("hmd2.json"), meta.to_string()).unwrap();
+        }
+        let split = serde_json::json!({"test": ["e", "d", "c", "b", "a"], "val": []});
+        std::fs::write(tmp.path().join("split.json"), split.to_string()).unwrap();
+        tmp
+    }
+
+    #[test]
+    fn style_filter_then_limit_spread_over_contents() {
+        let tmp = fixture();
+        let (dir, all) = select(tmp.path(), None, "test", None, None).unwrap();
+        assert_eq!(dir, tmp.path().join("sequences"));
+        assert_eq!(all, ["a", "b", "c", "d", "e"]);
+        let (_, old) = select(tmp.path(), None, "test", Some("old"), None).unwrap();
+        assert_eq!(old, ["a", "c", "d", "e"]);
+        // One per content first (dance, run, walk), sorted by name.
+        let (_, three) = select(tmp.path(), None, "test", Some("old"), Some(3)).unwrap();
+        assert_eq!(three, ["a", "c", "d"]);
+    }
+
+    #[test]
+    fn bad_selections_are_typed_errors() {
+        let tmp = fixture();
+        match select(tmp.path(), None, "test", Some("no-such-style"), None) {
+            Err(e @ EvalError::NoSuchStyle { .. }) => assert!(e.to_string().contains("no-such-style")),
+            other => panic!("{other:?}"),
+        }
+        assert!(matches!(select(tmp.path(), None, "val", None, None), Err(EvalError::NoSequences { .. })));
+        match select(tmp.path(), None, "train", None, None) {
+            Err(EvalError::NoSplitList { path, subset }) => {
+                assert_eq!((path, subset.as_str()), (tmp.path().join("split.json"), "train"))
+            }
+            other => panic!("{other:?}"),
+        }
+        let missing = tmp.path().join("sequences/a");
+        assert!(matches!(load_sequence(&missing), Err(EvalError::Sequence { .. })));
+    }
+}
