@@ -132,8 +132,21 @@ struct Columns {
 }
 
 impl Columns {
-    fn new(path: &Path, headers: &csv::StringRecord) -> Self {
-        Self { path: path.to_path_buf(), names: headers.iter().map(|s| s.trim().to_string()).collect() }
+    /// The header's columns; a name given twice is refused (which one would be read is a guess).
+    fn new(path: &Path, headers: &csv::StringRecord) -> Result<Self> {
+        // A UTF-8 byte-order mark before the first name is not part of it.
+        let names: Vec<String> =
+            headers.iter().enumerate().map(|(i, s)| if i == 0 { s.trim_start_matches('\u{feff}') } else { s }.trim().to_string()).collect();
+        let mut seen = std::collections::HashSet::new();
+        if let Some(dup) = names.iter().find(|n| !n.is_empty() && !seen.insert(n.as_str())) {
+            return Err(Error::data(
+                path,
+                Location::Line(1),
+                ErrorKind::Syntax,
+                format!("column `{dup}` appears twice in the header"),
+            ));
+        }
+        Ok(Self { path: path.to_path_buf(), names })
     }
 
     fn find(&self, name: &str) -> Option<usize> {
@@ -271,7 +284,7 @@ pub fn check_trajectory_limits(traj: &Trajectory, path: &Path, limits: &Trajecto
 pub fn read_trajectory_from_reader<R: Read>(input: R, path: &Path) -> Result<Trajectory> {
     let mut rdr = csv::ReaderBuilder::new().has_headers(true).flexible(false).from_reader(input);
     let headers = rdr.headers().map_err(|e| csv_error(path, e))?.clone();
-    let cols = Columns::new(path, &headers);
+    let cols = Columns::new(path, &headers)?;
     let t_col = cols.require("tracking_timestamp_us")?;
     let pos_names = ["tx_world_device", "ty_world_device", "tz_world_device"];
     let quat_names = ["qx_world_device", "qy_world_device", "qz_world_device", "qw_world_device"];
@@ -354,7 +367,7 @@ pub fn read_points(path: &Path) -> Result<PointCloud> {
 pub fn read_points_from_reader<R: Read>(input: R, path: &Path) -> Result<PointCloud> {
     let mut rdr = csv::ReaderBuilder::new().has_headers(true).flexible(false).from_reader(input);
     let headers = rdr.headers().map_err(|e| csv_error(path, e))?.clone();
-    let cols = Columns::new(path, &headers);
+    let cols = Columns::new(path, &headers)?;
     let names = ["px_world", "py_world", "pz_world", "inv_dist_std", "dist_std"];
     let mut idx = [0usize; 5];
     for (k, n) in names.iter().enumerate() {
@@ -563,6 +576,13 @@ mod tests {
         }
         let e = read_trajectory(&d.path().join("absent.csv")).unwrap_err();
         assert!(matches!(e, Error::Io { .. }));
+        // A column named twice is refused; a byte-order mark is not part of the first name.
+        let dup_header = HEADER.replace("utc_timestamp_ns", "tx_world_device");
+        let p = write(d.path(), "dup_column.csv", &format!("{dup_header}{}", row(10, "0")));
+        let e = read_trajectory(&p).unwrap_err();
+        assert!(e.to_string().contains("dup_column.csv") && e.to_string().contains("appears twice"), "{e}");
+        let p = write(d.path(), "bom.csv", &format!("\u{feff}{HEADER}{}{}", row(10, "0"), row(20, "0")));
+        assert_eq!(read_trajectory(&p).unwrap().len(), 2);
         // Timing limits: a 30-day jump, a 1-hour gap, nanosecond timestamps, a gap near i64::MAX.
         let rows = |ts: &[i64]| ts.iter().map(|&t| row(t, "0")).collect::<String>();
         let ms = |n: i64| (0..n).map(|i| i * 1000).collect::<Vec<_>>();

@@ -15,17 +15,29 @@ use std::fs::File;
 use std::io::{BufReader, Read};
 use std::path::Path;
 
-use crate::error::{Error, Result};
+use crate::error::{Error, ErrorKind, Location, Result};
 
-/// Opens a file for reading, transparently gunzipping `*.gz`.
+/// Opens a regular file for reading ([`open_regular_file`]), transparently gunzipping `*.gz`.
 pub fn open_maybe_gz(path: &Path) -> Result<Box<dyn Read>> {
-    let f = File::open(path).map_err(|e| Error::io(path, e))?;
+    let f = open_regular_file(path)?;
     let r = BufReader::with_capacity(1 << 16, f);
     if path.extension().is_some_and(|e| e == "gz") {
         Ok(Box::new(flate2::read::MultiGzDecoder::new(r)))
     } else {
         Ok(Box::new(r))
     }
+}
+
+/// Opens `path` for reading if it is a regular file (or a link to one). A FIFO, socket, device or
+/// folder is refused before it is opened: opening a FIFO blocks until a writer appears, and a
+/// device can stream without end.
+pub fn open_regular_file(path: &Path) -> Result<File> {
+    let meta = std::fs::metadata(path).map_err(|e| Error::io(path, e))?;
+    if !meta.is_file() {
+        let what = if meta.is_dir() { "a folder" } else { "not a regular file (a FIFO, socket or device)" };
+        return Err(Error::data(path, Location::Whole, ErrorKind::Syntax, format!("the input is {what}")));
+    }
+    File::open(path).map_err(|e| Error::io(path, e))
 }
 
 /// The body formats [`read_body`] knows, by file name.
@@ -101,5 +113,25 @@ mod tests {
         }
         let m = read_body(&p).unwrap();
         assert_eq!((m.joints(), m.frames(), m.fps), (22, 128, 30.0));
+    }
+
+    /// A FIFO or a folder named as an input is refused at once (opening a FIFO would block forever).
+    #[cfg(unix)]
+    #[test]
+    fn refuses_fifos_and_folders_up_front() {
+        let d = tempfile::tempdir().unwrap();
+        let fifo = d.path().join("closed_loop_trajectory.csv");
+        let made = std::process::Command::new("mkfifo").arg(&fifo).status().map(|s| s.success()).unwrap_or(false);
+        if made {
+            let e = crate::io::aria::read_trajectory(&fifo).unwrap_err();
+            assert!(e.to_string().contains("closed_loop_trajectory.csv") && e.to_string().contains("FIFO"), "{e}");
+        } else {
+            eprintln!("mkfifo unavailable; FIFO case not exercised");
+        }
+        let e = read_body(&d.path().join("x.bvh").join("..").join("x.bvh")).unwrap_err();
+        assert!(matches!(e, Error::Io { .. }), "{e}");
+        std::fs::create_dir(d.path().join("dir.bvh")).unwrap();
+        let e = read_body(&d.path().join("dir.bvh")).unwrap_err();
+        assert!(e.to_string().contains("a folder"), "{e}");
     }
 }

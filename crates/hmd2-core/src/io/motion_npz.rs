@@ -101,7 +101,7 @@ pub fn write_motions_npz(path: &Path, motions: &[Motion], meta: serde_json::Valu
 /// Reads the K motions of a file written by [`write_motions_npz`]. Joint names come from the side
 /// file `<path>.json` when present (`joint_names`, `skeleton`), else `joint0`, `joint1`, ….
 pub fn read_motions_npz(path: &Path) -> Result<Vec<Motion>> {
-    let file = File::open(path).map_err(|e| Error::io(path, e))?;
+    let file = crate::io::open_regular_file(path)?;
     let mut archive = NpzArchive::new(BufReader::with_capacity(1 << 16, file))
         .map_err(|e| Error::data(path, Location::Whole, ErrorKind::Syntax, format!("not an npz (zip) archive: {e}")))?;
     let parents = require(&mut archive, path, "parents")?;

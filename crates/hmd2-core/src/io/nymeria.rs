@@ -192,7 +192,7 @@ fn per_segment_frames(path: &Path, key: &str, a: &Array<f64>, k: u64) -> Result<
 
 /// Reads and repairs an `xdata.npz` (see the module docs).
 pub fn read_nymeria_xdata(path: &Path) -> Result<NymeriaBody> {
-    let file = File::open(path).map_err(|e| Error::io(path, e))?;
+    let file = crate::io::open_regular_file(path)?;
     let mut archive = NpzArchive::new(BufReader::with_capacity(1 << 16, file))
         .map_err(|e| Error::data(path, Location::Whole, ErrorKind::Syntax, format!("not an npz (zip) archive: {e}")))?;
 

@@ -115,6 +115,8 @@ struct Block {
 /// # Ok::<(), hmd2_core::Error>(())
 /// ```
 pub fn parse_bvh(text: &str, source: &Path) -> Result<BvhFile> {
+    // A UTF-8 byte-order mark (some Windows exporters write one) is not part of the text.
+    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
     let mut p = Parser { lx: Lexer::new(text), path: source };
     match p.lx.token() {
         None => return Err(Error::data(source, Location::Whole, ErrorKind::Empty, "the file is empty")),
@@ -141,6 +143,7 @@ fn parse_hierarchy(p: &mut Parser<'_>) -> Result<Vec<BvhJoint>> {
         None => return Err(p.err(ErrorKind::Truncated, "the file ends after HIERARCHY")),
     }
     let (name, brace) = p.joint_name("ROOT")?;
+    let mut names = std::collections::HashSet::from([name.clone()]);
     joints.push(BvhJoint {
         name,
         parent: None,
@@ -225,6 +228,11 @@ fn parse_hierarchy(p: &mut Parser<'_>) -> Result<Vec<BvhJoint>> {
                     return Err(p.err(ErrorKind::Syntax, "JOINT inside an End Site"));
                 };
                 let (name, brace) = p.joint_name("JOINT")?;
+                // Names identify joints downstream (skeleton mapping, retargeting): two of the
+                // same would silently alias.
+                if !names.insert(name.clone()) {
+                    return Err(p.err(ErrorKind::Syntax, format!("a second joint named `{name}`")));
+                }
                 let idx = joints.len();
                 joints.push(BvhJoint {
                     name,
@@ -554,6 +562,16 @@ Frame Time: 0.0333333
         assert_error(&SMALL.replace("0.0333333", "0"), "zero_dt.bvh", ErrorKind::NotFinite, motion_line as u64 + 2);
         assert_error(&SMALL.replace("0.0333333", "33.3333"), "ms_dt.bvh", ErrorKind::Limit, motion_line as u64 + 2);
         assert_error(&SMALL.replace("0.0333333", "1e300"), "huge_dt.bvh", ErrorKind::Limit, motion_line as u64 + 2);
+    }
+
+    #[test]
+    fn byte_order_mark_accepted_duplicate_joint_names_refused() {
+        let with_bom = format!("\u{feff}{SMALL}");
+        assert_eq!(parse(&with_bom, "bom.bvh").unwrap().joints.len(), parse(SMALL, "plain.bvh").unwrap().joints.len());
+        let dup = SMALL.replacen("JOINT Head", "JOINT Spine", 1);
+        assert_ne!(dup, SMALL, "the fixture changed: no `JOINT Head` to rename");
+        let e = parse(&dup, "dup.bvh").unwrap_err();
+        assert!(e.to_string().contains("dup.bvh") && e.to_string().contains("a second joint named"), "{e}");
     }
 
     /// A 200-byte file with no channels claiming 10^12 (or 2^62) frames once aborted the process
