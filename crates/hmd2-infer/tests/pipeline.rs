@@ -532,3 +532,23 @@ fn errors_say_who_is_at_fault() {
     let e = Tracker::new(engine, TrackerConfig { max_gap_s: 0.0, ..Default::default() }).unwrap_err();
     assert!(matches!(&e, InferError::InvalidArgument { why, .. } if why.contains("max_gap_s")), "{e:?}");
 }
+
+#[test]
+fn the_pc_threads_error_comes_back_with_its_source() {
+    use hmd2_infer::sampler::sample_sequence_single_thread;
+    use hmd2_infer::InferError;
+    let (poses, mut points) = walk(600, 15);
+    points[3] = Vec3::new(f32::NAN, 0.0, 1.0);
+    let input = OfflineInput { T_world_head: &poses, points: Some(&points), image: None, offsets: None };
+    let o = OfflineOptions { latency: 10, ..Default::default() };
+    // More than one chunk of frames: the PC features come from the worker thread.
+    let e = sample_sequence(&mut engine(1), &input, &o, |_, _| {}).unwrap_err();
+    match &e {
+        InferError::Worker { source } => assert!(matches!(**source, InferError::Voxel(_)), "{source:?}"),
+        other => panic!("expected the worker's error, got {other:?}"),
+    }
+    assert!(std::error::Error::source(&e).is_some());
+    // Inline, the same problem is the voxel error itself.
+    let e = sample_sequence_single_thread(&mut engine(1), &input, &o, |_, _| {}).unwrap_err();
+    assert!(matches!(e, InferError::Voxel(_)), "{e:?}");
+}
