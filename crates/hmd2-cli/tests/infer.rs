@@ -101,14 +101,50 @@ fn infer_on_a_dataset_sequence_and_bad_package_message() {
         .unwrap();
     assert!(st.success());
     assert!(std::fs::read_to_string(&bvh).unwrap().starts_with("HIERARCHY"));
+    // Output safety (docs/design.md §8), checked before any work: no overwrite without --force,
+    // never the sequence's own ground truth or anything inside it, never a folder.
+    let infer_to = |out: &Path, force: bool| {
+        let mut c = hmd2();
+        c.args(["infer", "--quiet", "--sequence"]).arg(&seq).arg("--model").arg(tiny()).arg("--out").arg(out);
+        if force {
+            c.arg("--force");
+        }
+        c.output().unwrap()
+    };
+    let before = std::fs::read(&bvh).unwrap();
+    let o = infer_to(&bvh, false);
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--force"), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(std::fs::read(&bvh).unwrap(), before);
+    assert!(infer_to(&bvh, true).status.success());
+    let gt = seq.join("body/body.bvh");
+    let gt_before = std::fs::read(&gt).unwrap();
+    let o = infer_to(&gt, true);
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("input"), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(std::fs::read(&gt).unwrap(), gt_before, "the ground truth was changed");
+    let o = infer_to(&seq.join("body/prediction.glb"), true);
+    assert!(!o.status.success(), "wrote inside the input sequence");
+    assert!(!seq.join("body/prediction.glb").exists());
+    let o = infer_to(&tmp.path().join("in.npz"), false);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // The .npz's .json side file is an output too: a new .npz beside an existing .json is refused.
+    std::fs::write(tmp.path().join("notes.json"), "{}").unwrap();
+    let o = infer_to(&tmp.path().join("notes.npz"), false);
+    assert!(!o.status.success());
+    assert!(!tmp.path().join("notes.npz").exists());
+    let names: Vec<_> = std::fs::read_dir(tmp.path()).unwrap().map(|e| e.unwrap().file_name()).collect();
+    assert!(!names.iter().any(|n| n.to_string_lossy().contains(".tmp-")), "temporary left: {names:?}");
     // A folder that is not a package is refused with a clear message.
+    let not_a_package = tmp.path().join("not-a-package");
+    std::fs::create_dir(&not_a_package).unwrap();
     let o = hmd2()
         .args(["infer", "--quiet", "--sequence"])
         .arg(&seq)
         .arg("--model")
-        .arg(tmp.path())
+        .arg(&not_a_package)
         .arg("--out")
-        .arg(&bvh)
+        .arg(tmp.path().join("walk2.bvh"))
         .output()
         .unwrap();
     assert!(!o.status.success());

@@ -10,7 +10,6 @@
 //! and the caller's run metadata), written by [`write_motions_npz`] and read back by
 //! [`read_motions_npz`].
 
-use std::fs::File;
 use std::io::{BufReader, Write};
 use std::path::Path;
 

@@ -24,7 +24,6 @@
 //! [`crate::io::xsens`]); the motion's frame rate is `frameRate`, and the corrected timestamps
 //! stay in [`NymeriaBody::timestamps_us`].
 
-use std::fs::File;
 use std::io::{BufReader, Read, Seek};
 use std::path::{Path, PathBuf};
 
