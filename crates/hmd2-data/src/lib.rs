@@ -203,7 +203,6 @@ pub fn build_dataset(options: &DatasetOptions, progress: &mut dyn Progress) -> R
             r
         })
         .collect();
-    drop(shared);
     progress.finish();
     let sequences = results.into_iter().collect::<Result<Vec<_>>>()?;
     let mut split: BTreeMap<&str, Vec<String>> = BTreeMap::new();

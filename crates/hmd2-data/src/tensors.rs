@@ -227,7 +227,6 @@ pub fn export(
                 r
             })
             .collect();
-        drop(shared);
         progress.finish();
         let parts = parts.into_iter().collect::<Result<Vec<_>>>()?;
         let dir = out.join("tensors").join(name);
