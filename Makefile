@@ -23,7 +23,7 @@ runtime-venv: $(RUNTIME_STAMP)
 venv: $(STAMP)
 
 demo: runtime-venv
-	cargo run --release -p hmd2-cli -- demo
+	cargo run --release -p hmd2-cli -- demo --force
 
 lint:
 	cargo fmt --all -- --check

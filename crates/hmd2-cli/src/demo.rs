@@ -2,12 +2,13 @@
 //! plus a short summary. Without a trained package in models/ it falls back, loudly, to the
 //! tiny untrained random package so the pipeline can still be seen end to end.
 
+use std::io::Write;
 use std::path::PathBuf;
 
-use anyhow::{bail, Context, Result};
+use anyhow::{bail, Result};
 use clap::Args;
 
-use crate::infer::{resolve_model, run_offline, summary_json, write_motions, InferArgs, UNTRAINED_NOTE};
+use crate::infer::{check_outputs, resolve_model, run_offline, summary_json, write_motions, InferArgs, UNTRAINED_NOTE};
 
 #[derive(Args, Debug, Clone)]
 pub struct DemoArgs {
@@ -20,6 +21,9 @@ pub struct DemoArgs {
     /// Sequence (default: the shipped sample, ../shared/data/aria-mps-sample).
     #[arg(long)]
     pub sequence: Option<PathBuf>,
+    /// Replace demo.glb and summary.json if they exist (`make demo` passes it).
+    #[arg(long)]
+    pub force: bool,
 }
 
 /// The shipped sample sequence: `shared/data/aria-mps-sample` beside or inside a folder above
@@ -47,7 +51,9 @@ pub fn run(a: &DemoArgs) -> Result<()> {
             None => bail!("the sample sequence (../shared/data/aria-mps-sample) was not found; pass --sequence"),
         },
     };
-    std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
+    let summary_path = a.out.join("summary.json");
+    let outputs = [a.out.join("demo.glb"), summary_path.clone()];
+    check_outputs(&outputs, &[&sequence, &model], a.force)?;
     let args = InferArgs {
         sequence: sequence.clone(),
         model: Some(model.clone()),
@@ -65,7 +71,8 @@ pub fn run(a: &DemoArgs) -> Result<()> {
         calibration: None,
         no_pc: false,
         floor_contact: false,
-        out: a.out.join("demo.glb"),
+        out: outputs[0].clone(),
+        force: a.force,
         quiet: false,
     };
     let r = run_offline(&args, &model)?;
@@ -89,8 +96,8 @@ pub fn run(a: &DemoArgs) -> Result<()> {
     summary["lowest_foot_height_m"] = serde_json::json!(range(&foot_z));
     summary["note"] = if untrained { UNTRAINED_NOTE.into() } else { serde_json::Value::Null };
     let files = write_motions(&args.out, &r.output.motions, serde_json::Value::Null)?;
-    let sp = a.out.join("summary.json");
-    std::fs::write(&sp, serde_json::to_string_pretty(&summary)?).with_context(|| sp.display().to_string())?;
+    let text = serde_json::to_string_pretty(&summary)?;
+    hmd2_core::io::output::write_atomic(&summary_path, |w| w.write_all(text.as_bytes()))?;
     println!("hmd2 demo");
     println!("  sequence  {}", sequence.display());
     println!(
@@ -119,7 +126,7 @@ pub fn run(a: &DemoArgs) -> Result<()> {
     let hz = range(&head_z);
     let fz = range(&foot_z);
     println!("  head z    {:.2}..{:.2} m; lowest foot z {:.2}..{:.2} m", hz[0], hz[1], fz[0], fz[1]);
-    for f in files.iter().chain(std::iter::once(&sp)) {
+    for f in files.iter().chain(std::iter::once(&summary_path)) {
         println!("  wrote     {}", f.display());
     }
     if untrained {

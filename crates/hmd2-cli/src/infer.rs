@@ -1,5 +1,6 @@
 //! `hmd2 infer`: the body of a whole recording with a model package (offline sampler).
 
+use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -64,9 +65,13 @@ pub struct InferArgs {
     /// (docs/results/floor-contact/).
     #[arg(long)]
     pub floor_contact: bool,
-    /// Output file: .glb, .bvh or .npz.
+    /// Output file: .glb, .bvh or .npz (with its `.json` side file). Never an input or a file
+    /// inside the input sequence; an existing file is replaced only with `--force`.
     #[arg(long)]
     pub out: PathBuf,
+    /// Replace existing output files.
+    #[arg(long)]
+    pub force: bool,
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
@@ -259,22 +264,40 @@ pub(crate) fn sample_path(out: &Path, k: usize) -> PathBuf {
     out.with_file_name(format!("{stem}_sample{k}.{ext}"))
 }
 
-/// Writes the motions in the format of `out`'s extension; returns the files written.
+/// Every file `write_motions` writes for `samples` motions to `out`.
+pub(crate) fn output_files(out: &Path, samples: usize) -> Result<Vec<PathBuf>> {
+    Ok(match format_of(out)? {
+        Format::Glb | Format::Bvh => (0..samples.max(1)).map(|k| sample_path(out, k)).collect(),
+        Format::Npz => vec![out.to_path_buf(), out.with_extension("json")],
+    })
+}
+
+/// Refuses, before any work, outputs that are inputs of the run, lie inside an input folder, are
+/// not regular files, or exist (without `force`); docs/design.md §8.
+pub(crate) fn check_outputs(outputs: &[PathBuf], inputs: &[&Path], force: bool) -> Result<()> {
+    for o in outputs {
+        hmd2_core::io::output::check_output(o, inputs, force)?;
+    }
+    Ok(())
+}
+
+/// Writes the motions in the format of `out`'s extension (each file atomically; missing folders
+/// are made); returns the files written.
 pub(crate) fn write_motions(out: &Path, motions: &[Motion], meta: serde_json::Value) -> Result<Vec<PathBuf>> {
     let format = format_of(out)?;
-    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    }
     let mut written = Vec::new();
     match format {
         Format::Glb | Format::Bvh => {
             for (k, m) in motions.iter().enumerate() {
                 let p = sample_path(out, k);
-                if format == Format::Glb {
-                    hmd2_core::io::gltf::write_glb(&p, m, &hmd2_core::io::gltf::GltfOptions::default())?;
+                let bytes = if format == Format::Glb {
+                    hmd2_core::io::gltf::motion_to_glb(m, &hmd2_core::io::gltf::GltfOptions::default())?
                 } else {
-                    hmd2_core::io::bvh::write_bvh(&p, m, &hmd2_core::io::bvh::BvhWriteOptions::default())?;
-                }
+                    let mut text = Vec::new();
+                    hmd2_core::io::bvh::write_bvh_to(&mut text, m, &hmd2_core::io::bvh::BvhWriteOptions::default())?;
+                    text
+                };
+                hmd2_core::io::output::write_atomic(&p, |w| w.write_all(&bytes))?;
                 written.push(p);
             }
         }
@@ -320,8 +343,12 @@ pub(crate) fn summary_json(a: &InferArgs, r: &Inferred, model: &Path, untrained:
 }
 
 pub fn run(a: &InferArgs) -> Result<()> {
-    format_of(&a.out)?;
+    let samples = if a.mean_of_samples { 1 } else { a.samples };
     let (model, untrained) = resolve_model(a.model.as_deref(), false)?;
+    let mut inputs: Vec<&Path> = vec![&a.sequence, &model];
+    inputs.extend(a.calibration.as_deref());
+    inputs.extend(a.image_embeddings.as_deref());
+    check_outputs(&output_files(&a.out, samples)?, &inputs, a.force)?;
     if untrained {
         eprintln!("{UNTRAINED_NOTE}");
     }

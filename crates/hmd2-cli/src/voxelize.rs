@@ -1,9 +1,8 @@
 //! `hmd2 voxelize --sequence SEQ [--backend cpu|gpu|brute] --out voxels.npy`: the environment
-//! feature (DESIGN.md §6) of every 60 Hz frame of a sequence, as a float32 `.npy` of shape
+//! feature (docs/design.md §6) of every 60 Hz frame of a sequence, as a float32 `.npy` of shape
 //! `[frames, 10, 10, 10]` (C order, `[frame][i][j][k]` = yaw-frame x, y, z, k fastest; metres,
 //! truncated at 0.1).
 
-use std::io::BufWriter;
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -31,9 +30,13 @@ pub struct VoxelizeArgs {
     /// Which implementation computes the grids.
     #[arg(long, value_enum, default_value_t = BackendArg::Cpu)]
     backend: BackendArg,
-    /// Output `.npy` (float32 `[frames, 10, 10, 10]`).
+    /// Output `.npy` (float32 `[frames, 10, 10, 10]`). Never an input or inside the sequence
+    /// folder; an existing file is replaced only with `--force`.
     #[arg(long)]
     out: PathBuf,
+    /// Replace an existing output file.
+    #[arg(long)]
+    force: bool,
     /// Confidence filter: keep points with inv_dist_std below this (1/m).
     #[arg(long, default_value_t = ConfidenceFilter::default().max_inv_dist_std)]
     max_inv_dist_std: f32,
@@ -47,6 +50,7 @@ pub struct VoxelizeArgs {
 
 #[allow(non_snake_case)]
 pub fn run(args: &VoxelizeArgs) -> anyhow::Result<()> {
+    hmd2_core::io::output::check_output(&args.out, &[&args.sequence], args.force)?;
     let t_load = Instant::now();
     let seq = Sequence::load(&args.sequence).with_context(|| format!("loading {}", args.sequence.display()))?;
     let cloud = seq.points.as_ref().with_context(|| {
@@ -112,15 +116,15 @@ pub fn run(args: &VoxelizeArgs) -> anyhow::Result<()> {
     };
     bar.finish_and_clear();
 
-    let file = std::fs::File::create(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
-    let mut writer = npyz::WriteOptions::new()
-        .default_dtype()
-        .shape(&[frames as u64, 10, 10, 10])
-        .writer(BufWriter::new(file))
-        .begin_nd()
-        .with_context(|| format!("writing {}", args.out.display()))?;
-    writer.extend(values.iter().copied()).with_context(|| format!("writing {}", args.out.display()))?;
-    writer.finish().with_context(|| format!("writing {}", args.out.display()))?;
+    hmd2_core::io::output::write_atomic(&args.out, |w| {
+        let mut writer = npyz::WriteOptions::new()
+            .default_dtype()
+            .shape(&[frames as u64, 10, 10, 10])
+            .writer(w)
+            .begin_nd()?;
+        writer.extend(values.iter().copied())?;
+        writer.finish()
+    })?;
 
     let occupied = values.iter().filter(|&&v| v < hmd2_voxel::TRUNCATION_M).count();
     println!("wrote {} [{frames}, 10, 10, 10] float32", args.out.display());

@@ -55,3 +55,29 @@ fn cpu_and_gpu_backends_agree_on_the_aria_sample() {
     let diff = cpu.iter().zip(&gpu).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
     assert!(diff <= 1e-6, "max |cpu − gpu| = {diff}");
 }
+
+/// The output is checked before any work: the sequence's own files are never overwritten, even
+/// with `--force` (the trajectory was once replaced by a voxel grid this way). The sequence is a
+/// stand-in made here, so a regression could never damage real data.
+#[test]
+fn refuses_to_write_over_or_inside_the_input_sequence() {
+    let tmp = tempfile::tempdir().unwrap();
+    let seq = tmp.path().join("seq");
+    std::fs::create_dir_all(seq.join("trajectory")).unwrap();
+    let traj = seq.join("trajectory/closed_loop_trajectory.csv");
+    std::fs::write(&traj, "tracking_timestamp_us\n").unwrap();
+    for out in [traj.clone(), seq.join("trajectory/summary.npy")] {
+        let res = Command::new(env!("CARGO_BIN_EXE_hmd2"))
+            .args(["voxelize", "--force", "--sequence"])
+            .arg(&seq)
+            .arg("--out")
+            .arg(&out)
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&res.stderr);
+        assert!(!res.status.success(), "{} was accepted as an output", out.display());
+        assert!(stderr.contains("input"), "{stderr}");
+    }
+    assert_eq!(std::fs::read_to_string(&traj).unwrap(), "tracking_timestamp_us\n");
+    assert!(!seq.join("trajectory/summary.npy").exists());
+}
