@@ -474,7 +474,8 @@ pub fn write_glb(path: &Path, motion: &Motion, opts: &GltfOptions) -> Result<()>
 /// Reads a motion from a `.glb`/`.gltf` file: the one [`write_glb`] writes, or any file with a
 /// node tree and one animation (see [`glb_to_motion`]).
 pub fn read_glb(path: &Path) -> Result<Motion> {
-    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    let mut bytes = Vec::new();
+    std::io::Read::read_to_end(&mut crate::io::open_regular_file(path)?, &mut bytes).map_err(|e| Error::io(path, e))?;
     glb_to_motion(&bytes, path)
 }
 
@@ -749,7 +750,7 @@ mod tests {
             (pos.len(), normals.len(), joints.len(), weights.len()),
             (pos.len(), pos.len(), pos.len(), pos.len())
         );
-        assert!(indices.len() % 3 == 0 && indices.iter().all(|&i| (i as usize) < pos.len()));
+        assert!(indices.len().is_multiple_of(3) && indices.iter().all(|&i| (i as usize) < pos.len()));
         assert!(weights.iter().all(|w| *w == [1.0, 0.0, 0.0, 0.0]));
         assert!(normals.iter().all(|n| (n.length() - 1.0).abs() < 1e-5));
         // Outward winding: each triangle's normal agrees with its vertices' normals.
