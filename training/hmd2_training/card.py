@@ -22,7 +22,7 @@ METRICS = [("mpjpe_cm", "MPJPE (cm)"), ("hand_pe_cm", "Hand PE (cm)"), ("upper_p
 
 def fmt(v):
     # A std of float round-off (deterministic sampling, τ = 0) is no spread: the rule of report.md
-    # (crates/hmd2-cli/src/eval/report.rs, `cell`).
+    # (crates/hmd2-eval/src/report.rs, `cell`).
     return f"{v['mean']:.3g} ± {v['std']:.2g}" if v.get("std", 0) > 1e-5 * abs(v["mean"]) else f"{v['mean']:.3g}"
 
 

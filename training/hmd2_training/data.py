@@ -1,4 +1,4 @@
-"""Reads the tensors `hmd2 dataset` exports (see crates/hmd2-cli/src/dataset/tensors.rs for the
+"""Reads the tensors `hmd2 dataset` exports (see crates/hmd2-data/src/tensors.rs for the
 layout). Nothing here recomputes a feature: head features, canonical frames and voxel grids come
 from the Rust engine; this module only gathers, normalises and batches them.
 """

@@ -15,6 +15,7 @@ use std::path::Path;
 use serde::Serialize;
 
 use crate::error::{EvalError, Result};
+pub use crate::run::RunSettings;
 use crate::run::{ModelRun, SeqStats};
 use crate::sequences::EvalSequence;
 use crate::EvalConfig;
@@ -47,29 +48,6 @@ impl MeanStd {
 
 /// Metrics by key (see the module docs for the keys).
 pub type Metrics = BTreeMap<&'static str, MeanStd>;
-
-/// How a model was run (flattened into each model's entry of report.json).
-#[derive(Debug, Clone, Serialize)]
-pub struct RunSettings {
-    /// `diffusion` or `regressor`.
-    pub kind: String,
-    /// Samples K (1 for a regressor).
-    pub samples: usize,
-    /// The K samples were scored as one body, their mean (`--mean-of-samples`).
-    pub mean_of_samples: bool,
-    /// The latency h used (clamped to the window by the sampler).
-    pub latency: usize,
-    /// DDIM steps S (1 for a regressor).
-    pub steps: usize,
-    /// Classifier-free guidance weight on the PC condition (1: none).
-    pub guidance: f32,
-    /// Initial-noise scale of the sampler (1: the model's distribution).
-    pub temperature: f32,
-    /// Feet below the floor found in the points were lifted onto it (`--floor-contact`).
-    pub floor_contact: bool,
-    /// With floor contact: the mean |floor from the points − the ground truth's floor| (cm).
-    pub floor_estimate_error_cm: Option<f32>,
-}
 
 /// One model's entry of `report.json`.
 #[derive(Debug, Clone, Serialize)]
