@@ -2,7 +2,7 @@
 //! PyTorch eager side by side.
 //!
 //! Inputs are synthetic (hmd2-voxel's building scene and walk) so the bench needs no data. All
-//! sessions run with one intra-op thread (DESIGN.md §7). Measured: one denoiser call (fp32 and,
+//! sessions run with one intra-op thread (docs/design.md §7). Measured: one denoiser call (fp32 and,
 //! when the package has it, int8), one window of S steps, the PC feature of one frame (voxels +
 //! encoder), decoding + FK + stitching of one frame, the streaming tracker at latency h (default
 //! 10) fed at full speed (per-push latency and frames/s end to end), and the offline sampler at

@@ -1,4 +1,4 @@
-//! Forward kinematics and stitching to the measured head (DESIGN.md §2.4).
+//! Forward kinematics and stitching to the measured head (docs/design.md §2.4).
 //!
 //! **FK.** `G_root = T(root_translation + offset_root) · R_root`;
 //! `G_j = G_parent(j) · (T(offset_j) · R_j)`, offsets in metres in the parent's frame.

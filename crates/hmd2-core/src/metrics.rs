@@ -1,4 +1,4 @@
-//! The paper's metrics (DESIGN.md §2.7). Positions are global joint positions after stitching,
+//! The paper's metrics (docs/design.md §2.7). Positions are global joint positions after stitching,
 //! metres in, **centimetres** out. Motions are frame-major slices: `frames × joints`.
 //!
 //! - [`mpjpe_cm`]: mean over frames and the given joints of ‖p̂ − p‖.

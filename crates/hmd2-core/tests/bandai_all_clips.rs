@@ -1,4 +1,4 @@
-//! Every Bandai-Namco clip (DESIGN.md §4: 3,076 of them) must parse and convert.
+//! Every Bandai-Namco clip (docs/design.md §4: 3,076 of them) must parse and convert.
 //!
 //! Also checks the dataset's documented layout on every clip: 22 joints, 6 channels each, 30 fps,
 //! and that the translation channels of every joint below `Hips` repeat its `OFFSET` (so reading
@@ -104,7 +104,7 @@ fn every_bandai_namco_clip_parses() {
     );
     assert!(failures.is_empty(), "{} clips failed, first: {:?}", failures.len(), &failures[..failures.len().min(5)]);
     assert_eq!(clips, EXPECTED_CLIPS);
-    // DESIGN.md §4: 416,845 frames at 30 fps.
+    // docs/design.md §4: 416,845 frames at 30 fps.
     assert_eq!(frames, 416_845);
     assert!(deviation < 1e-4, "child translation channels differ from OFFSET by {deviation} cm");
 }

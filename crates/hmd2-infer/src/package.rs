@@ -1,4 +1,4 @@
-//! Model packages (DESIGN.md §2.6): a folder with `manifest.json`, the ONNX graphs and golden
+//! Model packages (docs/design.md §2.6): a folder with `manifest.json`, the ONNX graphs and golden
 //! pairs. [`ModelPackage::open`] reads the manifest and checks everything the engine relies on
 //! before any session exists; [`ModelPackage::check_session`] then checks each graph's declared
 //! inputs and outputs against what ONNX Runtime reports. A package that does not match is refused
