@@ -117,11 +117,8 @@ pub fn run(args: &VoxelizeArgs) -> anyhow::Result<()> {
     bar.finish_and_clear();
 
     hmd2_core::io::output::write_atomic(&args.out, |w| {
-        let mut writer = npyz::WriteOptions::new()
-            .default_dtype()
-            .shape(&[frames as u64, 10, 10, 10])
-            .writer(w)
-            .begin_nd()?;
+        let mut writer =
+            npyz::WriteOptions::new().default_dtype().shape(&[frames as u64, 10, 10, 10]).writer(w).begin_nd()?;
         writer.extend(values.iter().copied())?;
         writer.finish()
     })?;

@@ -135,8 +135,11 @@ impl Columns {
     /// The header's columns; a name given twice is refused (which one would be read is a guess).
     fn new(path: &Path, headers: &csv::StringRecord) -> Result<Self> {
         // A UTF-8 byte-order mark before the first name is not part of it.
-        let names: Vec<String> =
-            headers.iter().enumerate().map(|(i, s)| if i == 0 { s.trim_start_matches('\u{feff}') } else { s }.trim().to_string()).collect();
+        let names: Vec<String> = headers
+            .iter()
+            .enumerate()
+            .map(|(i, s)| if i == 0 { s.trim_start_matches('\u{feff}') } else { s }.trim().to_string())
+            .collect();
         let mut seen = std::collections::HashSet::new();
         if let Some(dup) = names.iter().find(|n| !n.is_empty() && !seen.insert(n.as_str())) {
             return Err(Error::data(
@@ -254,7 +257,10 @@ pub fn check_trajectory_limits(traj: &Trajectory, path: &Path, limits: &Trajecto
                 path,
                 line(i),
                 ErrorKind::Limit,
-                format!("the trajectory spans {span:.0} s, over the limit of {} s (TrajectoryLimits::max_span_s)", limits.max_span_s),
+                format!(
+                    "the trajectory spans {span:.0} s, over the limit of {} s (TrajectoryLimits::max_span_s)",
+                    limits.max_span_s
+                ),
             ));
         }
     }
