@@ -1,5 +1,9 @@
 //! `hmd2`: the command-line tool. Each subcommand lives in its own module.
 
+// The argument structs' doc comments are clap's `--help` text, written for a terminal
+// (`<joint>`, `[x,y,z]`), not rustdoc markdown.
+#![allow(rustdoc::broken_intra_doc_links, rustdoc::invalid_html_tags)]
+
 use clap::{Parser, Subcommand};
 
 mod bench;
