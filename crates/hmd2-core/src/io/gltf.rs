@@ -479,6 +479,46 @@ pub fn read_glb(path: &Path) -> Result<Motion> {
     glb_to_motion(&bytes, path)
 }
 
+/// Checks every index this reader follows: the gltf crate's validation does not cover them all
+/// and it panics on an animation channel whose target node is out of range.
+fn check_references(root: &json::Root) -> std::result::Result<(), String> {
+    let nodes = root.nodes.len();
+    let in_range = |what: &str, i: usize, n: usize| {
+        if i < n {
+            Ok(())
+        } else {
+            Err(format!("{what} refers to index {i}, but there are only {n}"))
+        }
+    };
+    for (k, node) in root.nodes.iter().enumerate() {
+        for c in node.children.iter().flatten() {
+            in_range(&format!("node {k}'s child"), c.value(), nodes)?;
+        }
+        if let Some(m) = node.mesh {
+            in_range(&format!("node {k}'s mesh"), m.value(), root.meshes.len())?;
+        }
+        if let Some(sk) = node.skin {
+            in_range(&format!("node {k}'s skin"), sk.value(), root.skins.len())?;
+        }
+    }
+    for (k, skin) in root.skins.iter().enumerate() {
+        for j in &skin.joints {
+            in_range(&format!("skin {k}'s joint"), j.value(), nodes)?;
+        }
+    }
+    for (a, anim) in root.animations.iter().enumerate() {
+        for (c, ch) in anim.channels.iter().enumerate() {
+            in_range(&format!("animation {a} channel {c}'s target node"), ch.target.node.value(), nodes)?;
+            in_range(&format!("animation {a} channel {c}'s sampler"), ch.sampler.value(), anim.samplers.len())?;
+        }
+        for (k, smp) in anim.samplers.iter().enumerate() {
+            in_range(&format!("animation {a} sampler {k}'s input"), smp.input.value(), root.accessors.len())?;
+            in_range(&format!("animation {a} sampler {k}'s output"), smp.output.value(), root.accessors.len())?;
+        }
+    }
+    Ok(())
+}
+
 /// Parses glTF bytes into a [`Motion`]:
 /// - **joints**: the first skin's joints, else every node except [`Y_UP_NODE`] and mesh nodes, ordered parents
 ///   first; names from the nodes (`joint<i>` when unnamed);
@@ -492,6 +532,7 @@ pub fn glb_to_motion(bytes: &[u8], path: &Path) -> Result<Motion> {
     let bad = |kind, detail: String| Error::data(path, Location::Whole, kind, detail);
     let (doc, buffers, _) =
         ::gltf::import_slice(bytes).map_err(|e| bad(ErrorKind::Syntax, format!("not a readable glTF file: {e}")))?;
+    check_references(doc.as_json()).map_err(|detail| bad(ErrorKind::Shape, detail))?;
     let nodes: Vec<::gltf::Node> = doc.nodes().collect();
     let mut parent = vec![None; nodes.len()];
     for n in &nodes {
@@ -787,6 +828,30 @@ mod tests {
             let head = skel.index_of("Head").unwrap();
             let h = g[head].w_axis.truncate();
             assert!(skinned.iter().any(|v| (v.distance(h) - 0.1).abs() < 1e-4), "frame {f}");
+        }
+    }
+
+    /// An animation channel aimed at node 9999 once panicked inside the gltf crate
+    /// (`animation/mod.rs:211`, reachable from the viewer's `--motion`); it is a typed error.
+    #[test]
+    fn out_of_range_references_are_errors_not_panics() {
+        let bytes = motion_to_glb(&wave(3), &GltfOptions::default()).unwrap();
+        let glb = ::gltf::binary::Glb::from_slice(&bytes).unwrap();
+        let root: serde_json::Value = serde_json::from_slice(&glb.json).unwrap();
+        type Edit = fn(&mut serde_json::Value);
+        let edits: [(&str, Edit); 3] = [
+            ("channel target", |r| r["animations"][0]["channels"][0]["target"]["node"] = 9999.into()),
+            ("child", |r| r["nodes"][0]["children"][0] = 9999.into()),
+            ("skin joint", |r| r["skins"][0]["joints"][0] = 9999.into()),
+        ];
+        for (what, edit) in edits {
+            let mut bad_root = root.clone();
+            edit(&mut bad_root);
+            let json = serde_json::to_vec(&bad_root).unwrap();
+            let bad =
+                ::gltf::binary::Glb { header: glb.header, json: json.into(), bin: glb.bin.clone() }.to_vec().unwrap();
+            let e = glb_to_motion(&bad, Path::new("hostile.glb")).unwrap_err();
+            assert!(e.to_string().contains("hostile.glb"), "{what}: {e}");
         }
     }
 
