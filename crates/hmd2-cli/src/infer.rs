@@ -1,6 +1,5 @@
 //! `hmd2 infer`: the body of a whole recording with a model package (offline sampler).
 
-use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -290,14 +289,12 @@ pub(crate) fn write_motions(out: &Path, motions: &[Motion], meta: serde_json::Va
         Format::Glb | Format::Bvh => {
             for (k, m) in motions.iter().enumerate() {
                 let p = sample_path(out, k);
-                let bytes = if format == Format::Glb {
-                    hmd2_core::io::gltf::motion_to_glb(m, &hmd2_core::io::gltf::GltfOptions::default())?
+                // hmd2-core's writers are atomic (a temporary file renamed over the target).
+                if format == Format::Glb {
+                    hmd2_core::io::gltf::write_glb(&p, m, &hmd2_core::io::gltf::GltfOptions::default())?;
                 } else {
-                    let mut text = Vec::new();
-                    hmd2_core::io::bvh::write_bvh_to(&mut text, m, &hmd2_core::io::bvh::BvhWriteOptions::default())?;
-                    text
-                };
-                hmd2_core::io::output::write_atomic(&p, |w| w.write_all(&bytes))?;
+                    hmd2_core::io::bvh::write_bvh(&p, m, &hmd2_core::io::bvh::BvhWriteOptions::default())?;
+                }
                 written.push(p);
             }
         }

@@ -468,7 +468,8 @@ pub fn motion_to_glb(motion: &Motion, opts: &GltfOptions) -> Result<Vec<u8>> {
 /// Writes the motion as a `.glb` file (see the module docs).
 pub fn write_glb(path: &Path, motion: &Motion, opts: &GltfOptions) -> Result<()> {
     let bytes = motion_to_glb(motion, opts)?;
-    std::fs::write(path, bytes).map_err(|e| Error::io(path, e))
+    // Atomically (docs/design.md §8): a failed write leaves the previous file, never a partial one.
+    crate::io::output::atomic(path, |w| std::io::Write::write_all(w, &bytes))
 }
 
 /// Reads a motion from a `.glb`/`.gltf` file: the one [`write_glb`] writes, or any file with a
