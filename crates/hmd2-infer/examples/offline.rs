@@ -38,11 +38,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         points: (!points.is_empty()).then_some(points.as_slice()),
         image: None,
         offsets: None,
+        height_m: None,
     };
     let out = sample_sequence(&mut engine, &input, &OfflineOptions::default(), |done, total| {
         eprint!("\r{done}/{total} frames");
     })?;
     eprintln!();
+    eprintln!("stature {}", out.stature.describe());
     let motion = &out.motions[0];
     let heads = motion.T_world_head();
     let worst = heads.iter().zip(&T_world_head).map(|(a, b)| a.translation.distance(b.translation)).fold(0.0, f32::max);

@@ -15,6 +15,8 @@
 //! - [`sampler`]: autoregressive inpainting with latency h (the windowing rules, including the
 //!   first-window rule) and the offline sampler for whole sequences (K seeded samples).
 //! - [`tracker`]: the streaming tracker for an XR runtime; [`scene`]: its growing point cloud.
+//! - [`stature`]: the wearer's stature from the head's height above the floor in the points (or
+//!   an override), and the skeleton scaled to it: the engine does not need the wearer's bones.
 //!
 //! ## Units and frames
 //! Metres, seconds, radians; 60 Hz frames. The world is the SLAM world, gravity-aligned, **Z up**.
@@ -23,7 +25,8 @@
 //! is +X forward, +Y left, +Z up. The model works in each window's canonical frame
 //! ([`hmd2_core::features::CanonicalFrame`]: first head at the origin, heading along +X) and
 //! outputs local joint rotations in 6D (first two matrix columns); the root's goes back to the
-//! world by the window's yaw, then FK with the subject's bone offsets and stitching to the
+//! world by the window's yaw, then FK with the subject's bone offsets (given, or the package's
+//! mean offsets scaled to the wearer's stature, [`stature`]) and stitching to the
 //! measured head give global joint transforms `T_world_joint`. Conversion to OpenXR's Y-up
 //! spaces is described in [`tracker`].
 //!
@@ -60,11 +63,13 @@
 //! let side = hmd2_voxel::synthetic::building_side_m(5_000);
 //! let heads = hmd2_voxel::synthetic::walk(side, 100, 1);
 //! let points = hmd2_voxel::synthetic::building(5_000, 1);
-//! let input = OfflineInput { T_world_head: &heads, points: Some(&points), image: None, offsets: None };
+//! let input = OfflineInput { T_world_head: &heads, points: Some(&points), image: None, offsets: None, height_m: None };
 //! let out = sample_sequence(&mut engine, &input, &OfflineOptions { seed: 7, ..Default::default() }, |_, _| {})?;
 //! assert_eq!(out.motions.len(), 2); // K = 2 samples
 //! assert_eq!(out.motions[0].frames(), 100);
 //! assert!(out.used_pc);
+//! // The skeleton: the package's mean offsets scaled to the stature estimated from the points.
+//! println!("stature {}", out.stature.describe());
 //! # Ok(())
 //! # }
 //! ```
@@ -105,6 +110,7 @@ pub(crate) mod schedule;
 pub mod session;
 #[cfg(not(feature = "internals"))]
 pub(crate) mod session;
+pub mod stature;
 pub mod tracker;
 
 pub use engine::{Engine, EngineOptions, Timings};
@@ -112,4 +118,5 @@ pub use error::{InferError, Result};
 pub use motion_encoder::MotionEncoder;
 pub use package::{ModelKind, ModelPackage, Precision};
 pub use sampler::{sample_sequence, BodyFrame, OfflineInput, OfflineOptions, OfflineOutput};
+pub use stature::{StatureEstimate, StatureSource};
 pub use tracker::{HeadSample, Tracker, TrackerConfig};

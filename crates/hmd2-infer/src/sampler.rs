@@ -45,6 +45,7 @@ use hmd2_core::{Iso3, Motion, Skeleton};
 
 use crate::engine::{decode_frame, reexpress_root, sample_rngs, Engine, Timings, WindowConditions};
 use crate::error::{InferError, Result};
+use crate::stature::StatureEstimate;
 
 /// The paper's default latency for offline sampling.
 pub const DEFAULT_OFFLINE_LATENCY: usize = 180;
@@ -438,8 +439,13 @@ pub struct OfflineInput<'a> {
     pub points: Option<&'a [Vec3]>,
     /// Image embeddings at 60 Hz, `[N, D]` row-major, with D.
     pub image: Option<(&'a [f32], usize)>,
-    /// The subject's bone offsets (default: the package skeleton's mean offsets).
+    /// The subject's bone offsets, used as they are. `None`: the package's mean offsets scaled to
+    /// the wearer's stature — `height_m` when given, else estimated from the head and `points`,
+    /// else the package's own ([`crate::stature`]).
     pub offsets: Option<&'a [Vec3]>,
+    /// The wearer's stature (m), overriding the estimate (like OpenXR's
+    /// `XR_META_body_tracking_calibration`); ignored when `offsets` are given.
+    pub height_m: Option<f32>,
 }
 
 /// Settings of [`sample_sequence`] (steps, η, K and precision are the [`Engine`]'s).
@@ -476,6 +482,8 @@ pub struct OfflineOutput {
     pub floor: Option<(f32, hmd2_core::contact::ContactStats)>,
     /// Time spent per stage in this call (the PC feature thread's included).
     pub timings: Timings,
+    /// The stature the skeleton was made from, and where it came from ([`crate::stature`]).
+    pub stature: StatureEstimate,
 }
 
 /// Frames voxelised and encoded per batch offline.
@@ -523,16 +531,10 @@ fn sample_sequence_impl(
     }
     let skeleton = engine.skeleton().clone();
     let j = skeleton.len();
-    let offsets: Vec<Vec3> = match input.offsets {
-        Some(o) if o.len() == j => o.to_vec(),
-        Some(o) => {
-            return Err(InferError::invalid(
-                "OfflineInput::offsets",
-                format!("{} bone offsets for {j} joints", o.len()),
-            ));
-        }
-        None => skeleton.rest_offsets(),
-    };
+    // The wearer's skeleton: given offsets, else the stature override, else the estimate from the
+    // head and all the points given (also for a model that does not use them as a condition).
+    let (offsets, stature) =
+        crate::stature::resolve(&skeleton, input.offsets, input.height_m, input.T_world_head, input.points)?;
     let d = engine.image_dim();
     let image = match input.image {
         Some((v, dim)) if d > 0 => {
@@ -666,6 +668,7 @@ fn sample_sequence_impl(
             denoiser_calls: after.denoiser_calls - before.denoiser_calls,
             frames_out: after.frames_out - before.frames_out,
         },
+        stature,
     })
 }
 

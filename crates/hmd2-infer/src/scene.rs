@@ -119,6 +119,11 @@ impl LiveScene {
         self.pending = 0;
     }
 
+    /// The points held (m, world).
+    pub fn points(&self) -> &[Vec3] {
+        &self.points
+    }
+
     /// Points held.
     pub fn len(&self) -> usize {
         self.points.len()

@@ -21,6 +21,16 @@
 //!   forgets them).
 //! - **Points over time**: see [`crate::scene`]; a window uses the PC condition only when every
 //!   one of its frames had points when it was voxelised.
+//! - **The wearer's skeleton** ([`crate::stature`]): given offsets ([`TrackerConfig::offsets`])
+//!   or a stature ([`TrackerConfig::height_m`]) fix it at the start. Otherwise the tracker starts
+//!   with the package's mean skeleton ([`StatureSource::Default`]) and estimates the stature from
+//!   the head heights of the upright frames seen so far and the points held, at the first window
+//!   after each second of frames; it adopts an estimate (and scales the mean offsets to it) when
+//!   the first one can be made (≥ 60 upright frames and a floor in the points) and afterwards
+//!   only when it moves by
+//!   more than 1 cm or half its uncertainty, whichever is more. Each change increments
+//!   [`Tracker::skeleton_version`]; [`Tracker::stature`] and [`PoseReader::stature`] read the
+//!   current estimate. Frames finalised after a change use the new offsets.
 //! - **Windows** run every h new frames (the latency, default the package's `defaults.latency`)
 //!   and emit their last h frames; the first window rule is in [`crate::sampler`]. The result for
 //!   a given input and seed is the same as the offline sampler's on the same 60 Hz frames.
@@ -99,6 +109,7 @@ use crate::engine::Engine;
 use crate::error::{InferError, Result};
 use crate::sampler::{Autoregressor, BodyFrame, BufferSizes};
 use crate::scene::{LiveScene, SceneConfig};
+use crate::stature::{self, LiveStature, StatureEstimate, StatureSource};
 
 /// One head sample.
 #[derive(Debug, Clone, PartialEq)]
@@ -132,8 +143,11 @@ pub struct TrackerConfig {
     pub seed: u64,
     /// Device→head calibration (default [`hmd2_core::calibration::default_T_device_head`]).
     pub T_device_head: Iso3,
-    /// The subject's bone offsets (default: the package skeleton's mean offsets).
+    /// The subject's bone offsets (default: the package's mean offsets scaled to the wearer's
+    /// stature, see the module docs).
     pub offsets: Option<Vec<Vec3>>,
+    /// The wearer's stature (m), overriding the estimate; ignored when `offsets` are given.
+    pub height_m: Option<f32>,
     /// Samples below this quality count as tracking loss.
     pub min_quality: f32,
     /// Gaps longer than this (s) end a segment.
@@ -155,6 +169,7 @@ impl Default for TrackerConfig {
             seed: 0,
             T_device_head: hmd2_core::calibration::default_T_device_head(),
             offsets: None,
+            height_m: None,
             min_quality: 0.3,
             max_gap_s: 0.25,
             max_queued_frames: 1200,
@@ -266,10 +281,14 @@ impl TrackerFeeder {
     }
 }
 
-#[derive(Debug, Default)]
+#[derive(Debug)]
 struct History {
     frames: VecDeque<(f64, Vec<Iso3>, Vec<Quat>)>,
     heads: VecDeque<(f64, Iso3)>,
+    /// The bone offsets in use and the stature they come from, with the number of changes.
+    offsets: Arc<Vec<Vec3>>,
+    stature: StatureEstimate,
+    skeleton_version: u64,
 }
 
 /// Locks the pose history. Every critical section only pushes, pops or clears whole entries (or
@@ -284,7 +303,6 @@ fn lock(history: &Mutex<History>) -> MutexGuard<'_, History> {
 pub struct PoseReader {
     history: Arc<Mutex<History>>,
     skeleton: Arc<Skeleton>,
-    offsets: Arc<Vec<Vec3>>,
 }
 
 impl std::fmt::Debug for PoseReader {
@@ -301,6 +319,7 @@ enum Snapshot {
         t_last: f64,
         locals: Vec<Quat>,
         head: Iso3,
+        offsets: Arc<Vec<Vec3>>,
     },
 }
 
@@ -331,7 +350,9 @@ impl PoseReader {
                 }
             } else {
                 match head_at(&h.heads, display_time_s) {
-                    Some(head) => Snapshot::Restitch { t_last: *t_last, locals: l_last.clone(), head },
+                    Some(head) => {
+                        Snapshot::Restitch { t_last: *t_last, locals: l_last.clone(), head, offsets: h.offsets.clone() }
+                    }
                     None => return Ok(None),
                 }
             }
@@ -339,10 +360,10 @@ impl PoseReader {
         match snapshot {
             Snapshot::Pose(p) => Ok(Some(p)),
             // Past the newest finalised frame: its pose, stitched to the measured head at that time.
-            Snapshot::Restitch { t_last, mut locals, head } => {
+            Snapshot::Restitch { t_last, mut locals, head, offsets } => {
                 let mut globals = vec![Iso3::IDENTITY; locals.len()];
-                forward_kinematics_into(&self.skeleton, &self.offsets, &locals, Vec3::ZERO, &mut globals)?;
-                stitch_to_head(&self.skeleton, &self.offsets, &mut locals, &mut globals, &head)?;
+                forward_kinematics_into(&self.skeleton, &offsets, &locals, Vec3::ZERO, &mut globals)?;
+                stitch_to_head(&self.skeleton, &offsets, &mut locals, &mut globals, &head)?;
                 Ok(Some(BodyPose {
                     time_s: display_time_s,
                     T_world_joint: globals,
@@ -350,6 +371,23 @@ impl PoseReader {
                 }))
             }
         }
+    }
+}
+
+impl PoseReader {
+    /// The wearer's stature the current skeleton is made from (see the module docs).
+    pub fn stature(&self) -> StatureEstimate {
+        lock(&self.history).stature.clone()
+    }
+
+    /// How many times the skeleton has changed since the tracker was made (see the module docs).
+    pub fn skeleton_version(&self) -> u64 {
+        lock(&self.history).skeleton_version
+    }
+
+    /// The bone offsets in use (m, parent frames).
+    pub fn offsets(&self) -> Vec<Vec3> {
+        lock(&self.history).offsets.to_vec()
     }
 }
 
@@ -408,6 +446,10 @@ pub struct Tracker {
     /// Image embeddings of the pending frames that had one (D values each, in order).
     pending_images: Vec<f32>,
     pc_buf: Vec<f32>,
+    /// The running stature estimate (`None` when offsets or a stature were given).
+    live_stature: Option<LiveStature>,
+    stature: StatureEstimate,
+    skeleton_version: u64,
     emitted: Vec<(usize, Vec<Quat>, Vec<Iso3>, Iso3)>,
 }
 
@@ -440,16 +482,21 @@ impl Tracker {
             ));
         }
         let skeleton = Arc::new(engine.skeleton().clone());
-        let offsets = match &config.offsets {
-            Some(o) if o.len() == skeleton.len() => o.clone(),
-            Some(o) => {
+        let (offsets, stature) = match (&config.offsets, config.height_m) {
+            (Some(o), _) if o.len() == skeleton.len() => (o.clone(), stature::from_offsets(&skeleton, o)?),
+            (Some(o), _) => {
                 return Err(InferError::invalid(
                     "TrackerConfig::offsets",
                     format!("{} offsets for {} joints", o.len(), skeleton.len()),
                 ))
             }
-            None => skeleton.rest_offsets(),
+            (None, Some(h)) => {
+                let e = stature::from_height(&skeleton, h)?;
+                (e.offsets(&skeleton), e)
+            }
+            (None, None) => (skeleton.rest_offsets(), stature::default_for(&skeleton)?),
         };
+        let live_stature = (config.offsets.is_none() && config.height_m.is_none()).then(LiveStature::new);
         if !(config.max_gap_s > 0.0 && config.history_s >= 0.0) {
             return Err(InferError::invalid(
                 "TrackerConfig::max_gap_s/history_s",
@@ -460,10 +507,18 @@ impl Tracker {
         let ar = Autoregressor::new(&engine, latency, config.seed)?;
         let (tx, rx) = sync_channel(config.channel_capacity.max(1));
         let (t, p, d) = (engine.window(), engine.pc_dim(), engine.image_dim());
+        let offsets = Arc::new(offsets);
+        let history = History {
+            frames: VecDeque::new(),
+            heads: VecDeque::new(),
+            offsets: offsets.clone(),
+            stature: stature.clone(),
+            skeleton_version: 0,
+        };
         Ok(Self {
             scene: LiveScene::new(config.scene),
             ar,
-            offsets: Arc::new(offsets),
+            offsets,
             skeleton,
             config,
             engine,
@@ -474,7 +529,7 @@ impl Tracker {
             in_segment: false,
             image_latest: None,
             queue: VecDeque::new(),
-            history: Arc::new(Mutex::new(History::default())),
+            history: Arc::new(Mutex::new(history)),
             rx,
             tx,
             feeder_dropped: Arc::new(AtomicU64::new(0)),
@@ -484,6 +539,9 @@ impl Tracker {
             pending_grids: Vec::with_capacity(if p > 0 { t * hmd2_voxel::VOXELS_PER_FRAME } else { 0 }),
             pending_images: Vec::with_capacity(t * d),
             pc_buf: Vec::with_capacity(t * p),
+            live_stature,
+            stature,
+            skeleton_version: 0,
             emitted: Vec::new(),
         })
     }
@@ -496,6 +554,30 @@ impl Tracker {
     /// The subject's bone offsets in use.
     pub fn offsets(&self) -> &[Vec3] {
         &self.offsets
+    }
+
+    /// The wearer's stature the current skeleton is made from (see the module docs).
+    pub fn stature(&self) -> &StatureEstimate {
+        &self.stature
+    }
+
+    /// How many times the skeleton has changed since the tracker was made: 0 until a first
+    /// estimate is adopted, then +1 per adopted change (see the module docs).
+    pub fn skeleton_version(&self) -> u64 {
+        self.skeleton_version
+    }
+
+    /// Replaces the subject's bone offsets (e.g. a new body-height estimate): windows run from
+    /// now on use them. [`PoseReader`]s made earlier keep the old ones for their re-stitching.
+    pub fn set_offsets(&mut self, offsets: Vec<Vec3>) -> Result<()> {
+        if offsets.len() != self.skeleton.len() || !offsets.iter().all(|o| o.is_finite()) {
+            return Err(InferError::invalid(
+                "Tracker::set_offsets",
+                format!("{} offsets (all finite) for {} joints", offsets.len(), self.skeleton.len()),
+            ));
+        }
+        self.offsets = Arc::new(offsets);
+        Ok(())
     }
 
     /// The engine (package, timings).
@@ -548,7 +630,7 @@ impl Tracker {
 
     /// A handle to query poses from other threads.
     pub fn pose_reader(&self) -> PoseReader {
-        PoseReader { history: self.history.clone(), skeleton: self.skeleton.clone(), offsets: self.offsets.clone() }
+        PoseReader { history: self.history.clone(), skeleton: self.skeleton.clone() }
     }
 
     /// Applies everything the feeders sent; returns the number of frames finalised.
@@ -623,6 +705,9 @@ impl Tracker {
             self.segment_frame0 = self.stats.ticks;
             self.next_tick = sample.time_s;
             self.ar.new_segment();
+            if let Some(l) = self.live_stature.as_mut() {
+                l.new_segment();
+            }
             self.last = Some((sample.time_s, T_world_head));
             n += self.tick(T_world_head)?;
             return Ok(n);
@@ -643,6 +728,7 @@ impl Tracker {
     fn tick(&mut self, T_world_head: Iso3) -> Result<usize> {
         let tick_time = self.next_tick;
         self.stats.ticks += 1;
+        self.update_stature(&T_world_head)?;
         self.next_tick = self.segment_t0 + (self.ar.total() + self.pending.len() + 1) as f64 * TICK_S;
         let mut pc_known = false;
         if self.engine.pc_dim() > 0 {
@@ -673,7 +759,41 @@ impl Tracker {
             return Ok(0);
         }
         self.commit_pending()?;
+        self.adopt_stature()?;
         self.run_windows(false)
+    }
+
+    /// Feeds the running stature estimate.
+    #[allow(non_snake_case)]
+    fn update_stature(&mut self, T_world_head: &Iso3) -> Result<()> {
+        let Some(live) = self.live_stature.as_mut() else { return Ok(()) };
+        live.push(T_world_head);
+        Ok(())
+    }
+
+    /// Re-estimates the stature when due, at a window (which allocates anyway, unlike the pushes
+    /// between windows), and adopts it when it moved enough (see the module docs).
+    fn adopt_stature(&mut self) -> Result<()> {
+        let Some(live) = self.live_stature.as_mut() else { return Ok(()) };
+        if !live.take_due() {
+            return Ok(());
+        }
+        let e = live.estimate(&self.skeleton, self.scene.points())?;
+        if e.source != StatureSource::Points {
+            return Ok(());
+        }
+        let first = self.stature.source != StatureSource::Points;
+        let moved = (e.stature_m - self.stature.stature_m).abs();
+        if first || moved > 0.01f32.max(0.5 * e.uncertainty_m) {
+            self.offsets = Arc::new(e.offsets(&self.skeleton));
+            self.stature = e;
+            self.skeleton_version += 1;
+            let mut h = lock(&self.history);
+            h.offsets = self.offsets.clone();
+            h.stature = self.stature.clone();
+            h.skeleton_version = self.skeleton_version;
+        }
+        Ok(())
     }
 
     /// Encodes the pending frames' grids in one PC-encoder call and pushes the frames into the

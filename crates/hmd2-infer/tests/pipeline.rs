@@ -17,7 +17,7 @@ fn angle(a: glam::Quat, b: glam::Quat) -> f32 {
 
 fn offline(poses: &[Iso3], points: Option<&[Vec3]>, latency: usize, seed: u64, k: usize) -> Vec<hmd2_core::Motion> {
     let mut e = engine(k);
-    let input = OfflineInput { T_world_head: poses, points, image: None, offsets: None };
+    let input = OfflineInput { T_world_head: poses, points, image: None, offsets: None, height_m: None };
     sample_sequence(&mut e, &input, &OfflineOptions { latency, seed, ..Default::default() }, |_, _| {}).unwrap().motions
 }
 
@@ -42,7 +42,8 @@ fn offline_output_is_stitched_complete_and_deterministic() {
 fn pc_pipeline_thread_gives_the_same_motion() {
     use hmd2_infer::sampler::sample_sequence_single_thread;
     let (poses, points) = walk(1300, 13);
-    let input = OfflineInput { T_world_head: &poses, points: Some(&points), image: None, offsets: None };
+    let input =
+        OfflineInput { T_world_head: &poses, points: Some(&points), image: None, offsets: None, height_m: None };
     let o = OfflineOptions { latency: 24, seed: 1, ..Default::default() };
     let a = sample_sequence(&mut engine(1), &input, &o, |_, _| {}).unwrap();
     let b = sample_sequence_single_thread(&mut engine(1), &input, &o, |_, _| {}).unwrap();
@@ -73,7 +74,7 @@ fn offline_mean(poses: &[Iso3], points: Option<&[Vec3]>, k: usize, temperature: 
     };
     let mut e = hmd2_infer::Engine::new(tiny(), &options).unwrap();
     assert_eq!(e.outputs(), 1);
-    let input = OfflineInput { T_world_head: poses, points, image: None, offsets: None };
+    let input = OfflineInput { T_world_head: poses, points, image: None, offsets: None, height_m: None };
     sample_sequence(&mut e, &input, &OfflineOptions { latency: 10, seed: 3, ..Default::default() }, |_, _| {})
         .unwrap()
         .motions
@@ -110,7 +111,8 @@ fn mean_of_samples_is_one_stitched_body_between_the_samples() {
             &hmd2_infer::EngineOptions { temperature: Some(0.0), ..Default::default() },
         )
         .unwrap();
-        let input = OfflineInput { T_world_head: &poses, points: Some(&points), image: None, offsets: None };
+        let input =
+            OfflineInput { T_world_head: &poses, points: Some(&points), image: None, offsets: None, height_m: None };
         sample_sequence(&mut e, &input, &OfflineOptions { latency: 10, seed: 3, ..Default::default() }, |_, _| {})
             .unwrap()
             .motions
@@ -465,7 +467,8 @@ fn soak_one_hour() {
 fn eta_and_regressor_packages() {
     use hmd2_infer::{Engine, EngineOptions, ModelPackage};
     let (poses, points) = walk(120, 14);
-    let input = OfflineInput { T_world_head: &poses, points: Some(&points), image: None, offsets: None };
+    let input =
+        OfflineInput { T_world_head: &poses, points: Some(&points), image: None, offsets: None, height_m: None };
     let run = |eta: f64, steps: usize, seed: u64| {
         let mut e =
             Engine::new(tiny(), &EngineOptions { eta: Some(eta), steps: Some(steps), ..Default::default() }).unwrap();
@@ -490,7 +493,8 @@ fn eta_and_regressor_packages() {
 fn guidance_zero_is_the_unconditional_model_and_temperature_zero_removes_diversity() {
     use hmd2_infer::{Engine, EngineOptions};
     let (poses, points) = walk(120, 14);
-    let input = OfflineInput { T_world_head: &poses, points: Some(&points), image: None, offsets: None };
+    let input =
+        OfflineInput { T_world_head: &poses, points: Some(&points), image: None, offsets: None, height_m: None };
     let run = |o: EngineOptions| {
         let mut e = Engine::new(tiny(), &EngineOptions { samples: 2, ..o }).unwrap();
         let out =
@@ -526,7 +530,7 @@ fn errors_say_who_is_at_fault() {
     let e = Engine::new(tiny(), &EngineOptions { samples: 0, ..Default::default() }).unwrap_err();
     assert!(matches!(&e, InferError::InvalidArgument { what, .. } if what.contains("samples")), "{e:?}");
     let mut engine = engine(1);
-    let input = OfflineInput { T_world_head: &[], points: None, image: None, offsets: None };
+    let input = OfflineInput { T_world_head: &[], points: None, image: None, offsets: None, height_m: None };
     let e = sample_sequence(&mut engine, &input, &OfflineOptions::default(), |_, _| {}).unwrap_err();
     assert!(matches!(e, InferError::InvalidArgument { .. }), "{e:?}");
     let e = Tracker::new(engine, TrackerConfig { max_gap_s: 0.0, ..Default::default() }).unwrap_err();
@@ -539,7 +543,8 @@ fn the_pc_threads_error_comes_back_with_its_source() {
     use hmd2_infer::InferError;
     let (poses, mut points) = walk(600, 15);
     points[3] = Vec3::new(f32::NAN, 0.0, 1.0);
-    let input = OfflineInput { T_world_head: &poses, points: Some(&points), image: None, offsets: None };
+    let input =
+        OfflineInput { T_world_head: &poses, points: Some(&points), image: None, offsets: None, height_m: None };
     let o = OfflineOptions { latency: 10, ..Default::default() };
     // More than one chunk of frames: the PC features come from the worker thread.
     let e = sample_sequence(&mut engine(1), &input, &o, |_, _| {}).unwrap_err();

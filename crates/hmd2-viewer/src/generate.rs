@@ -69,7 +69,7 @@ pub fn generate(
         EngineOptions { steps: request.steps, samples: request.samples.max(1), use_pc: true, ..Default::default() };
     let mut engine = Engine::new(package, &options)?;
     let input =
-        OfflineInput { T_world_head, points: (!points.is_empty()).then_some(points), image: None, offsets: None };
+        OfflineInput { T_world_head, points: (!points.is_empty()).then_some(points), image: None, offsets: None, height_m: None };
     let out = sample_sequence(
         &mut engine,
         &input,
