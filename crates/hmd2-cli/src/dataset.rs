@@ -45,6 +45,16 @@ pub struct DatasetArgs {
     /// (validation also holds dataset-2 `exhausted`, a low-posture style; the test is v1's).
     #[arg(long, value_enum, default_value_t = SplitArg::V1)]
     split: SplitArg,
+    /// Add the clips of a SAMP folder (motion/, scene/, labels/; e.g. ../shared/data/samp):
+    /// sitting, lying and stepping, retargeted onto the training skeleton, with each clip's prop
+    /// in the SLAM points. Whole clips are held out per prop category (docs/dataset.md).
+    /// SAMP is for non-commercial research only and must not be redistributed.
+    #[arg(long)]
+    samp: Option<PathBuf>,
+    /// Give each mocap clip a stature drawn uniformly from MIN..MAX metres, with per-segment
+    /// jitter (docs/dataset.md); SAMP clips keep their subject's, which sits on the props.
+    #[arg(long, num_args = 2, value_names = ["MIN", "MAX"])]
+    stature_range: Option<Vec<f32>>,
 }
 
 /// `--split`: [`SplitVersion`] as a command-line value.
@@ -77,6 +87,8 @@ impl DatasetArgs {
             stoop_max_deg: self.stoop_max_deg,
             stoop_min_deg: self.stoop_min_deg,
             split: self.split.into(),
+            samp: self.samp.clone(),
+            stature_range_m: self.stature_range.as_deref().map(|r| (r[0], r[1])),
         }
     }
 }

@@ -19,7 +19,7 @@
 //! ## Where things are
 //! - Conventions and math: [`transform`] ([`Iso3`]), [`rotation`] (quaternions, Euler orders, 6D),
 //!   [`skeleton`] ([`Skeleton::xsens23`], joint groups), [`kinematics`] (FK, stitching to the
-//!   head), [`features`] (heading, canonical windows, the 18-d head features), [`resample`],
+//!   head), [`retarget`] (any named skeleton onto another), [`features`] (heading, canonical windows, the 18-d head features), [`resample`],
 //!   [`contact`] (the floor from the points, feet lifted onto it), [`metrics`] (MPJPE, Top-5 %,
 //!   floor penetration, foot sliding, FID's Fréchet distance, diversity).
 //! - Data: [`Sequence`] (a recording folder: trajectory, points, optional ground truth),
@@ -78,6 +78,7 @@ pub mod kinematics;
 pub mod metrics;
 pub mod motion;
 pub mod resample;
+pub mod retarget;
 pub mod rotation;
 pub mod sequence;
 pub mod skeleton;

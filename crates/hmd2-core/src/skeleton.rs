@@ -185,6 +185,55 @@ impl Skeleton {
     }
 }
 
+/// Chin height as a fraction of stature (Drillis & Contini's segment proportions; the level of
+/// the head joint of a BVH/Xsens skeleton, at the top of the neck).
+pub const HEAD_JOINT_FRACTION: f32 = 0.870;
+/// Ankle (lateral malleolus) height as a fraction of stature (Drillis & Contini).
+pub const ANKLE_FRACTION: f32 = 0.039;
+
+impl Skeleton {
+    /// The head joint's height above the ankles with every segment straight and vertical (m):
+    /// the bone lengths from the pelvis up to the head, plus the hips' drop below the pelvis
+    /// along the spine's first bone, plus thigh and shin (mean of the legs). Linear in the
+    /// offsets. Needs feet with two-bone legs ([`crate::contact::legs`]).
+    pub fn straight_head_height(&self, offsets: &[Vec3]) -> Result<f32> {
+        if offsets.len() != self.len() {
+            return Err(Error::invalid(
+                format!("skeleton {}", self.name),
+                ErrorKind::Shape,
+                format!("{} offsets for {} joints", offsets.len(), self.len()),
+            ));
+        }
+        let (head, pelvis) = (self.head(), self.groups.pelvis);
+        let mut spine = 0.0;
+        let mut j = head;
+        let mut first_spine = head;
+        while j != pelvis {
+            spine += offsets[j].length();
+            first_spine = j;
+            j = self.joints[j].parent.ok_or_else(|| {
+                Error::invalid(
+                    format!("skeleton {}", self.name),
+                    ErrorKind::Shape,
+                    "the head joint is not below the pelvis",
+                )
+            })?;
+        }
+        let up = offsets[first_spine].try_normalize().unwrap_or(Vec3::Z);
+        let legs = crate::contact::legs(self)?;
+        let leg: f32 =
+            legs.iter().map(|l| -offsets[l.hip].dot(up) + offsets[l.knee].length() + offsets[l.ankle].length()).sum();
+        Ok(spine + leg / legs.len() as f32)
+    }
+
+    /// The stature of a body with these offsets (m, docs/design.md §2.8):
+    /// [`Skeleton::straight_head_height`] / ([`HEAD_JOINT_FRACTION`] − [`ANKLE_FRACTION`]).
+    /// Scaling every offset by s scales it by s.
+    pub fn stature_m(&self, offsets: &[Vec3]) -> Result<f32> {
+        Ok(self.straight_head_height(offsets)? / (HEAD_JOINT_FRACTION - ANKLE_FRACTION))
+    }
+}
+
 /// The side a joint name says: `Some(true)` for left (`left…`, `l_…`, `…_l`), `Some(false)` for
 /// right, `None` when the name says neither.
 pub fn is_left(name: &str) -> Option<bool> {

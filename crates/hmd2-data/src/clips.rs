@@ -110,6 +110,16 @@ pub fn load_clip(path: &Path) -> Result<Motion> {
     Ok(m.drop_static_root().map_err(core(path))?.unwrap_or(m))
 }
 
+/// The first reference clip (content `walk`, style `normal`; else the first clip): the
+/// training skeleton that other sources are retargeted onto is its skeleton.
+pub fn reference_clip(clips: &[Clip]) -> Result<&Clip> {
+    clips
+        .iter()
+        .find(|c| c.content.ends_with("_walk") && c.style.ends_with("_normal"))
+        .or_else(|| clips.first())
+        .ok_or_else(|| DataError::NoClips { root: PathBuf::from("(no clips)") })
+}
+
 /// The head frame of the training skeleton, estimated on the reference clips (content `walk`,
 /// style `normal`; the first 8 clips if none): the sign-aligned mean of the per-clip estimates.
 pub fn reference_head_frame(clips: &[Clip]) -> Result<Quat> {

@@ -52,6 +52,7 @@
 pub mod clips;
 pub mod error;
 pub mod progress;
+pub mod samp;
 pub mod scene;
 pub mod sequence;
 pub mod split;
@@ -82,7 +83,8 @@ pub struct DatasetOptions {
     pub out: PathBuf,
     /// Build seed (each clip's seed is this ⊕ the hash of its name).
     pub seed: u64,
-    /// Build only N clips, taken round-robin over the styles (then sorted by name).
+    /// Build only N clips, taken round-robin over the styles (then sorted by name); with
+    /// [`DatasetOptions::samp`], also only N SAMP clips, round-robin over the prop categories.
     pub limit: Option<usize>,
     /// Add SLAM-like drift and jitter to the device trajectory.
     pub trajectory_noise: bool,
@@ -103,6 +105,12 @@ pub struct DatasetOptions {
     pub stoop_min_deg: f32,
     /// Which styles are held out for validation.
     pub split: SplitVersion,
+    /// A SAMP folder ([`samp`]) whose clips are added, retargeted onto the training skeleton,
+    /// with their props in the points; whole clips held out by [`samp::split_of`].
+    pub samp: Option<PathBuf>,
+    /// Give every mocap clip (not SAMP's, whose bodies must stay on their props) a stature drawn
+    /// uniformly from this range (m), with per-segment jitter (`sequence.rs`, docs/dataset.md).
+    pub stature_range_m: Option<(f32, f32)>,
 }
 
 impl DatasetOptions {
@@ -121,6 +129,8 @@ impl DatasetOptions {
             stoop_max_deg: 0.0,
             stoop_min_deg: 0.0,
             split: SplitVersion::V1,
+            samp: None,
+            stature_range_m: None,
         }
     }
 
@@ -131,6 +141,14 @@ impl DatasetOptions {
                 option: "stoop_min_deg/stoop_max_deg (--stoop-min-deg/--stoop-max-deg)",
                 detail: format!("need 0 ≤ min ≤ max ≤ 90, got {} and {}", self.stoop_min_deg, self.stoop_max_deg),
             });
+        }
+        if let Some((lo, hi)) = self.stature_range_m {
+            if !(lo.is_finite() && hi.is_finite() && 1.0 <= lo && lo <= hi && hi <= 2.5) {
+                return Err(DataError::InvalidOption {
+                    option: "stature_range_m (--stature-range)",
+                    detail: format!("need 1.0 ≤ min ≤ max ≤ 2.5 m, got {lo} and {hi}"),
+                });
+            }
         }
         if self.tensors && self.window == 0 {
             return Err(DataError::InvalidOption {
@@ -192,27 +210,65 @@ pub fn build_dataset(options: &DatasetOptions, progress: &mut dyn Progress) -> R
     let head_frame_xyzw = hmd2_core::rotation::quat_to_xyzw(head_frame);
     progress.info(&format!("head frame (R_joint_head, xyzw) from the reference walks: {head_frame_xyzw:?}"));
 
+    let variation = sequence::BodyVariation { stoop_range_deg: stoop_deg, stature_range_m: options.stature_range_m };
     progress.begin("sequences", clips.len());
     let shared = Shared::new(progress);
     let results: Vec<Result<SequenceMeta>> = clips
         .par_iter()
         .map(|c| {
             let r =
-                sequence::build_sequence(c, &seq_dir, head_frame, options.seed, options.trajectory_noise, stoop_deg);
+                sequence::build_sequence(c, &seq_dir, head_frame, options.seed, options.trajectory_noise, variation);
             shared.advance();
             r
         })
         .collect();
     progress.finish();
-    let sequences = results.into_iter().collect::<Result<Vec<_>>>()?;
+    let mut sequences = results.into_iter().collect::<Result<Vec<_>>>()?;
+    let mut split_of: BTreeMap<String, &'static str> =
+        sequences.iter().map(|m| (m.name.clone(), options.split.split_of(&m.style))).collect();
+
+    if let Some(root) = &options.samp {
+        let mut samp_clips = samp::find_samp_clips(root)?;
+        if let Some(n) = options.limit {
+            samp_clips = samp::spread(samp_clips, n);
+        }
+        if samp_clips.is_empty() {
+            return Err(DataError::NoClips { root: root.join("motion") });
+        }
+        let reference = clips::reference_clip(&clips)?;
+        let mut target = clips::load_clip(&reference.path)?;
+        target.skeleton.head_frame = head_frame;
+        let ctx = samp::context(&samp_clips, &target)?;
+        progress.begin("samp", samp_clips.len());
+        let shared = Shared::new(progress);
+        // SAMP bodies keep their own stature: scaling them would lift them off their props.
+        let plain = sequence::BodyVariation { stoop_range_deg: None, stature_range_m: None };
+        let results: Vec<Result<SequenceMeta>> = samp_clips
+            .par_iter()
+            .map(|c| {
+                let r = samp::clip_motion(c, &ctx).and_then(|m| {
+                    sequence::build_from_motion(m, &seq_dir, options.seed, options.trajectory_noise, plain)
+                });
+                shared.advance();
+                r
+            })
+            .collect();
+        progress.finish();
+        for (c, r) in samp_clips.iter().zip(results) {
+            let meta = r?;
+            split_of.insert(meta.name.clone(), samp::split_of(&samp_clips, &c.name));
+            sequences.push(meta);
+        }
+        sequences.sort_by(|a, b| a.name.cmp(&b.name));
+    }
     let mut split: BTreeMap<&str, Vec<String>> = BTreeMap::new();
     for meta in &sequences {
-        split.entry(options.split.split_of(&meta.style)).or_default().push(meta.name.clone());
+        split.entry(split_of[&meta.name]).or_default().push(meta.name.clone());
     }
     let mut take = |name: &str| split.remove(name).unwrap_or_default();
     let (train, val, test) = (take("train"), take("val"), take("test"));
     let split_json = serde_json::json!({
-        "rule": "hold out whole styles: val and test styles never appear in train",
+        "rule": "hold out whole styles: val and test styles never appear in train; SAMP: whole clips, the 3rd (test) and 5th (val) of every 5 per prop category by name",
         "version": options.split.name(),
         "val_styles": options.split.val_styles(),
         "test_styles": TEST_STYLES,
@@ -224,7 +280,7 @@ pub fn build_dataset(options: &DatasetOptions, progress: &mut dyn Progress) -> R
     write_split(&split_path, &split_json)?;
     progress.info(&format!(
         "wrote {} sequences ({} train, {} val, {} test) and {}",
-        clips.len(),
+        sequences.len(),
         train.len(),
         val.len(),
         test.len(),

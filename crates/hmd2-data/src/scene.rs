@@ -49,6 +49,9 @@ pub struct SceneDescription {
     pub furniture: Vec<Furniture>,
     /// Number of points, outliers included.
     pub points: usize,
+    /// How many of them are on real props (SAMP); not written when 0.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub prop_points: usize,
 }
 
 /// One furniture box of a scene.
@@ -60,6 +63,10 @@ pub struct Furniture {
     pub min: [f32; 3],
     /// Upper corner (m; z = the top surface).
     pub max: [f32; 3],
+}
+
+fn is_zero(n: &usize) -> bool {
+    *n == 0
 }
 
 struct Builder<'a> {
@@ -103,12 +110,16 @@ fn poisson_count(rng: &mut ChaCha8Rng, mean: f32) -> usize {
 }
 
 /// Generates the points around a clip. `path_xy` is the body's horizontal path (e.g. root or
-/// feet positions per frame), `heads` the head positions, both in the clip frame.
+/// feet positions per frame), `heads` the head positions, both in the clip frame. `props` are
+/// dense surface samples of real objects in the scene (SAMP's props, about 5,000 per m²): a
+/// share U(10 %, 20 %) of them is kept (500–1,000 per m², like the furniture tops) and measured
+/// like every other point. They are drawn last, so a build without props is unchanged.
 pub fn synthesize(
     rng: &mut ChaCha8Rng,
     path_xy: &[Vec2],
     heads: &[Vec3],
     floor_z: f32,
+    props: &[Vec3],
 ) -> (SyntheticPoints, SceneDescription) {
     let (mut lo, mut hi) = (Vec2::splat(f32::INFINITY), Vec2::splat(f32::NEG_INFINITY));
     for p in path_xy {
@@ -202,6 +213,16 @@ pub fn synthesize(
         );
         b.push(p, true);
     }
+    let mut prop_points = 0;
+    if !props.is_empty() {
+        let keep = b.rng.gen_range(0.10..0.20f32);
+        for p in props {
+            if b.rng.gen::<f32>() < keep {
+                b.push(*p, false);
+                prop_points += 1;
+            }
+        }
+    }
     let points = b.out.positions.len();
     let desc = SceneDescription {
         floor_z,
@@ -210,6 +231,7 @@ pub fn synthesize(
         wall_height,
         furniture,
         points,
+        prop_points,
     };
     (b.out, desc)
 }
@@ -224,7 +246,7 @@ mod tests {
         let mut rng = ChaCha8Rng::seed_from_u64(7);
         let path: Vec<Vec2> = (0..100).map(|i| Vec2::new(i as f32 * 0.03, 0.0)).collect();
         let heads: Vec<Vec3> = path.iter().map(|p| p.extend(1.6)).collect();
-        let (pts, desc) = synthesize(&mut rng, &path, &heads, -1.3);
+        let (pts, desc) = synthesize(&mut rng, &path, &heads, -1.3, &[]);
         assert!(pts.positions.len() > 1000, "{}", pts.positions.len());
         // Most points that pass the default filter near the floor are within 5 cm of it.
         let pass: Vec<usize> =
@@ -240,7 +262,7 @@ mod tests {
             }
         }
         // Deterministic for a seed.
-        let (again, _) = synthesize(&mut ChaCha8Rng::seed_from_u64(7), &path, &heads, -1.3);
+        let (again, _) = synthesize(&mut ChaCha8Rng::seed_from_u64(7), &path, &heads, -1.3, &[]);
         assert_eq!(again.positions, pts.positions);
     }
 }

@@ -1,7 +1,7 @@
 //! One clip → one Aria-layout sequence folder (see the crate docs for the world frame, the
 //! device pose, the noise and the seeding).
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use hmd2_core::glam::{Quat, Vec2, Vec3};
 use hmd2_core::io::aria::{self, PointCloud, Trajectory};
@@ -44,6 +44,10 @@ pub struct SequenceMeta {
     /// Trunk flexion applied to the clip (degrees, `--stoop-max-deg`); 0 for a plain clip.
     #[serde(default)]
     pub stoop_deg: f32,
+    /// The body's stature after `--stature-range` (m, [`hmd2_core::Skeleton::stature_m`]);
+    /// absent when the subject's own was kept.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stature_m: Option<f32>,
     /// Frames of the 60 Hz trajectory.
     pub frames_60hz: usize,
     /// What the scene generator drew ([`scene::SceneDescription`]).
@@ -91,24 +95,133 @@ pub fn floor_height(m: &Motion) -> f32 {
     hmd2_core::metrics::percentile(&lows, 5.0)
 }
 
-/// Builds one clip's sequence folder `seq_dir/<clip name>` and writes its `hmd2.json`.
-/// `stoop_range_deg`: the range the trunk flexion is drawn from, `None` for none.
-#[allow(non_snake_case)]
+/// A clip ready to become a sequence: its motion on the training skeleton, in the clip's own
+/// frame, with what the scene needs to know about it.
+pub(crate) struct ClipMotion {
+    /// The sequence's name.
+    pub name: String,
+    /// The file it came from.
+    pub source: PathBuf,
+    /// Content and style labels.
+    pub content: String,
+    /// See `content`.
+    pub style: String,
+    /// The motion (training skeleton, clip frame, any rate).
+    pub motion: Motion,
+    /// The floor height in the clip frame (m).
+    pub floor_clip: f32,
+    /// Surfaces of real props in the clip frame (m), seen by the synthetic SLAM like the rest.
+    pub props: Vec<Vec3>,
+    /// What to add to `hmd2.json`'s `scene` (SAMP: category, seat height, action segments).
+    pub scene_extra: Option<serde_json::Value>,
+}
+
+/// Per-clip variations of the body.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub(crate) struct BodyVariation {
+    /// Trunk flexion range (degrees), `None` for none.
+    pub stoop_range_deg: Option<(f32, f32)>,
+    /// Stature range (m), `None` to keep the subject's.
+    pub stature_range_m: Option<(f32, f32)>,
+}
+
+/// Builds one Bandai-style clip's sequence folder `seq_dir/<clip name>` and writes its `hmd2.json`.
 pub(crate) fn build_sequence(
     clip: &Clip,
     seq_dir: &Path,
     head_frame: Quat,
     seed: u64,
     noise: bool,
-    stoop_range_deg: Option<(f32, f32)>,
+    variation: BodyVariation,
 ) -> Result<SequenceMeta> {
-    let clip_seed = seed ^ hash_name(&clip.name);
-    let mut rng = ChaCha8Rng::seed_from_u64(clip_seed);
     let mut motion = load_clip(&clip.path)?;
     motion.skeleton.head_frame = head_frame;
     let floor_clip = floor_height(&motion);
-    // Its own stream, so that every other draw matches the plain build of the same seed.
-    let stoop_deg = match stoop_range_deg {
+    let clip_motion = ClipMotion {
+        name: clip.name.clone(),
+        source: clip.path.clone(),
+        content: clip.content.clone(),
+        style: clip.style.clone(),
+        motion,
+        floor_clip,
+        props: Vec::new(),
+        scene_extra: None,
+    };
+    build_from_motion(clip_motion, seq_dir, seed, noise, variation)
+}
+
+/// Scales a body to a stature drawn from `range_m` with per-segment jitter, keeping the feet on
+/// the floor: every bone of the legs, of the arms and of the trunk is scaled by its group's
+/// factor `s · (1 + ε)`, ε ~ N(0, 3 %) clamped to ±6 % per group, then all by the factor that
+/// gives the drawn stature exactly ([`hmd2_core::Skeleton::stature_m`]); the root path is scaled
+/// by the legs' factor about the first frame's position (horizontally) and the floor
+/// (vertically), so strides and the pelvis height follow the legs. Returns the stature.
+fn vary_stature(
+    rng: &mut ChaCha8Rng,
+    motion: &mut Motion,
+    floor_z: f32,
+    range_m: (f32, f32),
+    path: &Path,
+) -> Result<f32> {
+    let core = DataError::core;
+    let skel = motion.skeleton.clone();
+    let before = skel.stature_m(&motion.offsets).map_err(core(path))?;
+    let target = rng.gen_range(range_m.0..=range_m.1);
+    let jitter = Normal::new(0.0f32, 0.03)
+        .map_err(|e| DataError::InvalidOption { option: "stature jitter", detail: e.to_string() })?;
+    let mut draw = || 1.0 + jitter.sample(rng).clamp(-0.06, 0.06);
+    let (legs, arms, trunk) = (draw(), draw(), draw());
+    let hands = &skel.groups.hands;
+    let in_arm = |j: usize| {
+        hands.iter().any(|&h| skel.is_descendant(h, j) || skel.is_descendant(j, h))
+            && !skel.is_descendant(skel.head(), j)
+    };
+    let group = |j: usize| {
+        if skel.groups.lower.contains(&j) {
+            legs
+        } else if in_arm(j) {
+            arms
+        } else {
+            trunk
+        }
+    };
+    let mut offsets: Vec<Vec3> = motion.offsets.iter().enumerate().map(|(j, o)| *o * group(j)).collect();
+    let fix = target / skel.stature_m(&offsets).map_err(core(path))?;
+    for o in offsets.iter_mut().skip(1) {
+        *o *= fix;
+    }
+    let leg_scale = legs * fix;
+    let first = motion.root_translations.first().copied().unwrap_or(Vec3::ZERO);
+    let root_offset = motion.offsets[0];
+    for t in motion.root_translations.iter_mut() {
+        let p = *t + root_offset;
+        let xy = (p - first - root_offset).truncate() * leg_scale + (first + root_offset).truncate();
+        let z = floor_z + (p.z - floor_z) * leg_scale;
+        *t = xy.extend(z) - root_offset;
+    }
+    motion.offsets = offsets;
+    let after = skel.stature_m(&motion.offsets).map_err(core(path))?;
+    debug_assert!((after - target).abs() < 1e-3 * target.max(1.0), "{before} → {after} ≠ {target}");
+    Ok(after)
+}
+
+/// Builds one sequence folder from a clip's motion (see the crate docs for the world frame, the
+/// device pose, the noise and the seeding).
+#[allow(non_snake_case)]
+pub(crate) fn build_from_motion(
+    clip: ClipMotion,
+    seq_dir: &Path,
+    seed: u64,
+    noise: bool,
+    variation: BodyVariation,
+) -> Result<SequenceMeta> {
+    let clip_seed = seed ^ hash_name(&clip.name);
+    let mut rng = ChaCha8Rng::seed_from_u64(clip_seed);
+    let mut motion = clip.motion;
+    let head_frame = motion.skeleton.head_frame;
+    let floor_clip = clip.floor_clip;
+    // Their own streams, so that every other draw matches the plain build of the same seed.
+    let stoop_deg = match variation.stoop_range_deg {
         Some((lo, hi)) => {
             let deg = ChaCha8Rng::seed_from_u64(clip_seed ^ 0x5700_9000).gen_range(lo..=hi);
             stoop::stoop(&mut motion, deg.to_radians(), stoop::NECK_RETURN)?;
@@ -116,13 +229,20 @@ pub(crate) fn build_sequence(
         }
         None => 0.0,
     };
+    let stature_m = match variation.stature_range_m {
+        Some(range) => {
+            let mut r = ChaCha8Rng::seed_from_u64(clip_seed ^ 0x57A7_0000);
+            Some(vary_stature(&mut r, &mut motion, floor_clip, range, &clip.source)?)
+        }
+        None => None,
+    };
 
     // World frame: random yaw; the first head position lands in [−1, 1]³.
     let T_clip_head0 = motion
         .T_world_head()
         .first()
         .copied()
-        .ok_or_else(|| DataError::Content { path: clip.path.clone(), detail: "clip has no frames".into() })?;
+        .ok_or_else(|| DataError::Content { path: clip.source.clone(), detail: "clip has no frames".into() })?;
     let yaw = rng.gen_range(-std::f32::consts::PI..std::f32::consts::PI);
     let r = Quat::from_rotation_z(yaw);
     let target = Vec3::new(rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0));
@@ -139,10 +259,10 @@ pub(crate) fn build_sequence(
         world_motion.fps,
         hmd2_core::ENGINE_FPS,
     )
-    .map_err(core(&clip.path))?;
+    .map_err(core(&clip.source))?;
     let m60 =
         Motion::new(world_motion.skeleton.clone(), world_motion.offsets.clone(), hmd2_core::ENGINE_FPS, rots, roots)
-            .map_err(core(&clip.path))?;
+            .map_err(core(&clip.source))?;
     let T_world_head = m60.T_world_head();
     let T_device_head = hmd2_core::calibration::default_T_device_head();
     let T_head_device = T_device_head.inverse();
@@ -162,9 +282,11 @@ pub(crate) fn build_sequence(
     let j = motion.joints();
     let pelvis = motion.skeleton.groups.pelvis;
     let pos_clip = motion.global_positions();
-    let path_xy: Vec<Vec2> = pos_clip.chunks(j).map(|f| f[pelvis].truncate()).collect();
+    let mut path_xy: Vec<Vec2> = pos_clip.chunks(j).map(|f| f[pelvis].truncate()).collect();
+    // A prop is part of the room: the room grows around it and no furniture box lands on it.
+    path_xy.extend(clip.props.iter().step_by(16).map(|p| p.truncate()));
     let heads_clip: Vec<Vec3> = motion.T_world_head().iter().map(|t| t.translation).collect();
-    let (pts, desc) = scene::synthesize(&mut rng, &path_xy, &heads_clip, floor_clip);
+    let (pts, desc) = scene::synthesize(&mut rng, &path_xy, &heads_clip, floor_clip, &clip.props);
     let cloud = PointCloud {
         positions: pts.positions.iter().map(|p| T_world_clip.transform_point(*p)).collect(),
         inv_dist_std: pts.inv_dist_std,
@@ -184,9 +306,22 @@ pub(crate) fn build_sequence(
     hmd2_core::io::bvh::write_bvh(&file, &world_motion, &hmd2_core::io::bvh::BvhWriteOptions::default())
         .map_err(core(&file))?;
     let meta_path = dir.join("hmd2.json");
+    let mut scene_json = serde_json::to_value(&desc).map_err(DataError::json(&meta_path))?;
+    if let (Some(extra), Some(obj)) = (clip.scene_extra, scene_json.as_object_mut()) {
+        if let Some(extra) = extra.as_object() {
+            for (k, v) in extra {
+                // Heights in the clip frame become world heights.
+                let v = match (k.as_str(), v.as_f64()) {
+                    ("seat_height_m", Some(h)) => serde_json::json!(h as f32 + T_world_clip.translation.z),
+                    _ => v.clone(),
+                };
+                obj.insert(k.clone(), v);
+            }
+        }
+    }
     let meta = SequenceMeta {
         name: clip.name.clone(),
-        source: clip.path.display().to_string(),
+        source: clip.source.display().to_string(),
         content: clip.content.clone(),
         style: clip.style.clone(),
         seed: clip_seed,
@@ -197,8 +332,9 @@ pub(crate) fn build_sequence(
         floor_z_world: floor_world,
         trajectory_noise: noise,
         stoop_deg,
+        stature_m,
         frames_60hz: n,
-        scene: serde_json::to_value(&desc).map_err(DataError::json(&meta_path))?,
+        scene: scene_json,
     };
     let text = serde_json::to_string_pretty(&meta).map_err(DataError::json(&meta_path))?;
     std::fs::write(&meta_path, text).map_err(DataError::io(&meta_path))?;
