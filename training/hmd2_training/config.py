@@ -75,7 +75,12 @@ class TrainConfig:
     extra_fraction: float = 0.0
     ema: float = 0.0            # > 0: decay per step of a weight EMA; model.pt and snapshots hold it
     seed: int = 0
-    threads: int = 1
+    threads: int = 1            # torch threads per process (per rank under torchrun)
+    device: str = "auto"        # auto | cpu | cuda (auto: CUDA when available)
+    bf16: int = 1               # on CUDA, bf16 autocast of the forward pass (0 = float32); no effect on the CPU
+    # How the windows of a batch are drawn: "iid" (each batch afresh from the seeded generator,
+    # the shipped runs) or "epoch" (data.epoch_order: every window once per epoch).
+    sampler: str = "iid"
     model: ModelConfig = field(default_factory=ModelConfig)
     diffusion: DiffusionConfig = field(default_factory=DiffusionConfig)
 

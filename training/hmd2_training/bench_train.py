@@ -1,0 +1,66 @@
+"""Training throughput: steps/s (and windows/s) of the shipped runs' model and batch, measured
+from the training log after a warm-up, so setup (PC-feature encoding, statistics) is excluded.
+
+    python -m hmd2_training.bench_train --data ../data/bench-120/tensors --steps 120 [--device cpu]
+
+Each kind trains in a fresh temporary folder with the shipped recipe's settings (width 128,
+4 layers, 4 heads, batch 32, mirror 0.5, EMA 0.999; the full model with the PC condition reads a
+PC autoencoder trained here for 20 steps). Prints one JSON line per kind.
+"""
+import argparse
+import dataclasses
+import json
+import pathlib
+import tempfile
+
+import torch
+
+from .config import ModelConfig, TrainConfig
+from .train import train
+
+KINDS = {
+    "diffusion": dict(l1_loss=1, position_loss=0.0, mirror=0.5, ema=0.999, lr=5e-5),
+    "diffusion_nopc": dict(position_loss=0.5, mirror=0.5, ema=0.999, lr=5e-5),
+    "regressor": dict(mirror=0.5, ema=0.999, lr=2e-4),
+}
+
+
+def bench(data, kind, steps, warmup, tmp, threads=1, **extra):
+    fields = {f.name for f in dataclasses.fields(TrainConfig)}
+    kw = {k: v for k, v in {**KINDS[kind], **extra}.items() if k in fields}
+    cfg = TrainConfig(data=str(data), out=str(tmp / kind), kind=kind, batch=32, max_steps=steps, max_minutes=600,
+                      log_every=1, val_every=10 ** 9, ckpt_every=10 ** 9, threads=threads,
+                      model=ModelConfig(width=128, layers=4, heads=4), **kw)
+    ae = None
+    if kind == "diffusion":
+        ae = tmp / "pc_ae"
+        if not (ae / "model.pt").exists():
+            train(TrainConfig(data=str(data), out=str(ae), kind="pc_autoencoder", batch=128, max_steps=20,
+                              log_every=10 ** 9, val_every=10 ** 9, ckpt_every=10 ** 9, lr=1e-3, threads=threads))
+    train(cfg, pc_ae_dir=ae)
+    log = {r["step"]: r for r in map(json.loads, (tmp / kind / "log.jsonl").read_text().splitlines())}
+    seconds = (log[steps]["minutes"] - log[warmup]["minutes"]) * 60
+    return {"kind": kind, "steps": steps - warmup, "seconds": round(seconds, 2),
+            "steps_per_s": round((steps - warmup) / seconds, 3),
+            "windows_per_s": round(32 * (steps - warmup) / seconds, 1), "threads": threads,
+            "torch": torch.__version__, **{k: v for k, v in extra.items()}}
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--data", required=True, help="a tensors folder (hmd2 dataset … --out D: D/tensors)")
+    p.add_argument("--steps", type=int, default=120)
+    p.add_argument("--warmup", type=int, default=20)
+    p.add_argument("--kind", nargs="+", default=list(KINDS))
+    p.add_argument("--threads", type=int, default=1)
+    p.add_argument("--device", help="cpu | cuda | auto (trainers that have the option)")
+    a = p.parse_args()
+    extra = {"device": a.device} if a.device else {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for kind in a.kind:
+            print("BENCH " + json.dumps(bench(a.data, kind, a.steps, a.warmup, pathlib.Path(tmp), a.threads, **extra)),
+                  flush=True)
+
+
+if __name__ == "__main__":
+    main()
