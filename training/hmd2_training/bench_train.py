@@ -1,7 +1,7 @@
 """Training throughput: steps/s (and windows/s) of the shipped runs' model and batch, measured
 from the training log after a warm-up, so setup (PC-feature encoding, statistics) is excluded.
 
-    python -m hmd2_training.bench_train --data ../data/bench-120/tensors --steps 120 [--device cpu]
+    python -m hmd2_training.bench_train --data ../data/bench-120/tensors --steps 50 --warmup 10 [--device cuda --batch 256]
 
 Each kind trains in a fresh temporary folder with the shipped recipe's settings (width 128,
 4 layers, 4 heads, batch 32, mirror 0.5, EMA 0.999; the full model with the PC condition reads a
@@ -25,12 +25,12 @@ KINDS = {
 }
 
 
-def bench(data, kind, steps, warmup, tmp, threads=1, **extra):
+def bench(data, kind, steps, warmup, tmp, threads=1, batch=32, width=128, layers=4, heads=4, **extra):
     fields = {f.name for f in dataclasses.fields(TrainConfig)}
     kw = {k: v for k, v in {**KINDS[kind], **extra}.items() if k in fields}
-    cfg = TrainConfig(data=str(data), out=str(tmp / kind), kind=kind, batch=32, max_steps=steps, max_minutes=600,
-                      log_every=1, val_every=10 ** 9, ckpt_every=10 ** 9, threads=threads,
-                      model=ModelConfig(width=128, layers=4, heads=4), **kw)
+    cfg = TrainConfig(data=str(data), out=str(tmp / f"{kind}-{batch}"), kind=kind, batch=batch, max_steps=steps,
+                      max_minutes=600, log_every=1, val_every=10 ** 9, ckpt_every=10 ** 9, threads=threads,
+                      model=ModelConfig(width=width, layers=layers, heads=heads), **kw)
     ae = None
     if kind == "diffusion":
         ae = tmp / "pc_ae"
@@ -38,12 +38,13 @@ def bench(data, kind, steps, warmup, tmp, threads=1, **extra):
             train(TrainConfig(data=str(data), out=str(ae), kind="pc_autoencoder", batch=128, max_steps=20,
                               log_every=10 ** 9, val_every=10 ** 9, ckpt_every=10 ** 9, lr=1e-3, threads=threads))
     train(cfg, pc_ae_dir=ae)
-    log = {r["step"]: r for r in map(json.loads, (tmp / kind / "log.jsonl").read_text().splitlines())}
+    log = {r["step"]: r for r in map(json.loads, (pathlib.Path(cfg.out) / "log.jsonl").read_text().splitlines())}
     seconds = (log[steps]["minutes"] - log[warmup]["minutes"]) * 60
-    return {"kind": kind, "steps": steps - warmup, "seconds": round(seconds, 2),
-            "steps_per_s": round((steps - warmup) / seconds, 3),
-            "windows_per_s": round(32 * (steps - warmup) / seconds, 1), "threads": threads,
-            "torch": torch.__version__, **{k: v for k, v in extra.items()}}
+    device = json.loads((pathlib.Path(cfg.out) / "phases.jsonl").read_text().splitlines()[-1]).get("device", "cpu")
+    return {"kind": kind, "batch": batch, "width": width, "layers": layers, "steps": steps - warmup,
+            "seconds": round(seconds, 2), "steps_per_s": round((steps - warmup) / seconds, 3),
+            "windows_per_s": round(batch * (steps - warmup) / seconds, 1), "threads": threads, "device": device,
+            "torch": torch.__version__}
 
 
 def main():
@@ -54,12 +55,17 @@ def main():
     p.add_argument("--kind", nargs="+", default=list(KINDS))
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--device", help="cpu | cuda | auto (trainers that have the option)")
+    p.add_argument("--batch", type=int, default=32)
+    p.add_argument("--width", type=int, default=128)
+    p.add_argument("--layers", type=int, default=4)
+    p.add_argument("--heads", type=int, default=4)
     a = p.parse_args()
     extra = {"device": a.device} if a.device else {}
     with tempfile.TemporaryDirectory() as tmp:
         for kind in a.kind:
-            print("BENCH " + json.dumps(bench(a.data, kind, a.steps, a.warmup, pathlib.Path(tmp), a.threads, **extra)),
-                  flush=True)
+            r = bench(a.data, kind, a.steps, a.warmup, pathlib.Path(tmp), a.threads, a.batch, a.width, a.layers,
+                      a.heads, **extra)
+            print("BENCH " + json.dumps(r), flush=True)
 
 
 if __name__ == "__main__":

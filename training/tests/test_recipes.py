@@ -17,6 +17,8 @@ def test_every_shipped_package_has_a_recipe():
     assert {p.stem for p in RECIPES} == SHIPPED
     models = pathlib.Path(__file__).resolve().parents[2] / "models"
     assert SHIPPED <= {p.name for p in models.iterdir() if (p / "MODEL_CARD.md").exists()}
+    for name in SHIPPED:  # each card states the command that reproduces it
+        assert f"-m hmd2_training.recipe recipes/{name}.toml" in (models / name / "MODEL_CARD.md").read_text()
 
 
 @pytest.mark.parametrize("path", RECIPES, ids=lambda p: p.stem)
