@@ -150,3 +150,76 @@ fn dataset_and_eval_flags_work() {
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("--precision"));
 }
+
+/// A SAMP-derived build: two real clips (a sofa and a table) beside two Bandai-Namco clips, with
+/// bodies of varied stature; the sequences carry their props, seat heights and actions, and
+/// `hmd2 inspect` reads one as it reads a recording.
+#[test]
+fn samp_clips_build_into_sequences_with_their_props() {
+    let (Some(src), samp) = (shared(), Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/samp")) else {
+        eprintln!("skipped: ../shared/data/bandai-namco not found");
+        return;
+    };
+    if !samp.is_dir() {
+        eprintln!("skipped: ../shared/data/samp not found");
+        return;
+    }
+    let tmp = tempfile::tempdir().unwrap();
+    let input = tmp.path().join("in/dataset-2");
+    std::fs::create_dir_all(input.join("data")).unwrap();
+    std::os::unix::fs::symlink(src.join("cfg"), input.join("cfg")).unwrap();
+    for c in ["dataset-2_walk_normal_001", "dataset-2_walk_elderly_001"] {
+        for ext in ["bvh.gz", "json"] {
+            std::os::unix::fs::symlink(src.join(format!("data/{c}.{ext}")), input.join(format!("data/{c}.{ext}")))
+                .unwrap();
+        }
+    }
+    let samp_in = tmp.path().join("samp");
+    for d in ["motion", "scene", "labels"] {
+        std::fs::create_dir_all(samp_in.join(d)).unwrap();
+    }
+    for c in ["CapSession_1_v2_sofa020", "CapSession_1_v2_table017"] {
+        for f in [
+            format!("motion/{c}.bvh.gz"),
+            format!("scene/{c}.json"),
+            format!("scene/{c}_points.npz"),
+            format!("labels/{c}.csv.gz"),
+        ] {
+            std::os::unix::fs::symlink(samp.join(&f), samp_in.join(&f)).unwrap();
+        }
+    }
+    let out = tmp.path().join("out");
+    let o = hmd2()
+        .args(["dataset", "--bvh"])
+        .arg(tmp.path().join("in"))
+        .arg("--samp")
+        .arg(&samp_in)
+        .arg("--out")
+        .arg(&out)
+        .args(["--trajectory-noise", "--stature-range", "1.45", "2.0", "--window", "60", "--stride", "60"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(stdout.contains("wrote 4 sequences"), "{stdout}");
+    for c in ["dataset-2_walk_normal_001", "dataset-2_walk_elderly_001"] {
+        let s = json(&out.join(format!("sequences/{c}/hmd2.json")))["stature_m"].as_f64().unwrap();
+        assert!((1.449..=2.001).contains(&s), "{c}: stature {s}");
+    }
+    let meta = json(&out.join("sequences/samp_CapSession_1_v2_sofa020/hmd2.json"));
+    let scene = &meta["scene"];
+    assert_eq!((scene["kind"].as_str(), scene["category"].as_str()), (Some("samp"), Some("sofa")));
+    assert!(meta.get("stature_m").is_none(), "SAMP bodies keep their own stature");
+    let above = scene["seat_above_floor_m"].as_f64().unwrap();
+    assert!((0.3..0.6).contains(&above), "seat {above} m above the floor");
+    assert!(scene["prop_points"].as_u64().unwrap() > 200);
+    assert!(scene["actions"]["labels"].as_array().unwrap().iter().any(|l| l == "Sit"));
+    // The tensors hold the SAMP windows too.
+    let split = json(&out.join("split.json"));
+    let all: Vec<&serde_json::Value> =
+        ["train", "val", "test"].iter().flat_map(|k| split[*k].as_array().unwrap()).collect();
+    assert_eq!(all.len(), 4);
+    // hmd2 reads a SAMP sequence like a recording.
+    let o = hmd2().args(["inspect"]).arg(out.join("sequences/samp_CapSession_1_v2_sofa020")).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}

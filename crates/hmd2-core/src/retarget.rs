@@ -1,5 +1,5 @@
 //! Retargeting: a motion on one skeleton mapped onto another whose joints can be matched by name
-//! and topology (docs/design.md §4.4). Bandai-Namco, SAMP/SMPL-X, Xsens, CMU-, LAFAN1- and
+//! and topology (docs/design.md §4.1). Bandai-Namco, SAMP/SMPL-X, Xsens, CMU-, LAFAN1- and
 //! Mixamo-style skeletons all map onto each other, so users can bring their own mocap and
 //! training can mix sources.
 //!

@@ -337,7 +337,12 @@ pub(crate) fn clip_motion(clip: &SampClip, ctx: &SampContext) -> Result<ClipMoti
         "seat_height_m": seat,
         "seat_above_floor_m": seat.map(|h| h - floor_clip),
         "capture_floor_m": 0.0,
-        "actions": actions.as_ref().map(|a| a.segments()).unwrap_or_default(),
+        "action_segments": actions.as_ref().map(|a| a.segments()).unwrap_or_default(),
+        // Per source frame (30 fps), the dominant action: what hmd2-eval's seat metric reads.
+        "actions": actions.as_ref().map(|a| serde_json::json!({
+            "fps": motion.fps,
+            "labels": (0..a.times_s.len()).map(|f| a.dominant(f).unwrap_or("Idle")).collect::<Vec<_>>(),
+        })),
         "licence": "SAMP: non-commercial research use only, no redistribution",
     });
     Ok(ClipMotion {

@@ -372,6 +372,28 @@ mod tests {
     }
 
     #[test]
+    fn a_varied_stature_is_the_drawn_one_and_the_feet_stay_on_the_floor() {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/bandai-namco/dataset-2");
+        if !root.is_dir() {
+            return;
+        }
+        let clips = crate::clips::find_clips(&root).unwrap();
+        let clip = crate::clips::reference_clip(&clips).unwrap();
+        let motion = load_clip(&clip.path).unwrap();
+        let floor = floor_height(&motion);
+        let before = motion.skeleton.stature_m(&motion.offsets).unwrap();
+        for (seed, range) in [(1u64, (1.45f32, 1.50f32)), (2, (1.95, 2.0))] {
+            let mut m = motion.clone();
+            let mut rng = ChaCha8Rng::seed_from_u64(seed);
+            let s = vary_stature(&mut rng, &mut m, floor, range, &clip.path).unwrap();
+            assert!((range.0 - 1e-3..=range.1 + 1e-3).contains(&s), "{s} for {range:?} (was {before})");
+            assert!((m.skeleton.stature_m(&m.offsets).unwrap() - s).abs() < 1e-4);
+            // The feet keep their floor: the lowest foot joint's 5th percentile moves < 1 cm.
+            assert!((floor_height(&m) - floor).abs() < 0.01, "{} vs {floor}", floor_height(&m));
+        }
+    }
+
+    #[test]
     fn iso_json_round_trips() {
         let t = Iso3::new(Quat::from_rotation_z(0.3), Vec3::new(1.0, -2.0, 0.5));
         let back: Iso3 = IsoJson::from(t).into();
