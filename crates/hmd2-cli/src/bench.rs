@@ -269,7 +269,13 @@ pub fn run(a: &BenchArgs) -> Result<()> {
     // Offline at h = 180.
     let off_frames = (a.offline_seconds * 60.0) as usize;
     let mut engine = Engine::new(package.clone(), &opts)?;
-    let input = OfflineInput { T_world_head: &poses[..off_frames], points: Some(&points), image: None, offsets: None, height_m: None };
+    let input = OfflineInput {
+        T_world_head: &poses[..off_frames],
+        points: Some(&points),
+        image: None,
+        offsets: None,
+        height_m: None,
+    };
     let t0 = Instant::now();
     let r = sample_sequence(
         &mut engine,

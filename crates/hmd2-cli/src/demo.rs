@@ -69,6 +69,7 @@ pub fn run(a: &DemoArgs) -> Result<()> {
         image_embeddings: None,
         image_fps: None,
         calibration: None,
+        height: None,
         no_pc: false,
         floor_contact: false,
         out: outputs[0].clone(),

@@ -65,6 +65,14 @@ pub struct EvalArgs {
     /// Samples per sweep point.
     #[arg(long, default_value_t = 2)]
     sweep_samples: usize,
+    /// Which skeleton the models get: `paper` (the ground truth's bone lengths) or
+    /// `wearer-unknown` (only the head and the points; the engine's stature estimate).
+    #[arg(long, default_value = "paper")]
+    protocol: String,
+    /// Training sequences whose upright frames make the standing mannequin's pose (0: no
+    /// mannequin row).
+    #[arg(long, default_value_t = 40)]
+    mannequin_sequences: usize,
     /// Output folder.
     #[arg(long)]
     report: PathBuf,
@@ -91,6 +99,8 @@ impl EvalArgs {
             sweep_sequences: self.sweep_sequences,
             sweep_samples: self.sweep_samples,
             command: std::env::args().collect::<Vec<_>>().join(" "),
+            protocol: self.protocol.parse().context("--protocol")?,
+            mannequin_sequences: self.mannequin_sequences,
         })
     }
 }

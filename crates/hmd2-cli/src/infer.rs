@@ -56,7 +56,14 @@ pub struct InferArgs {
     /// Subject bone offsets (JSON: {"offsets": {"<joint>": [x,y,z]}, "scale": s}); default: the package's.
     #[arg(long)]
     pub calibration: Option<PathBuf>,
-    /// Ignore the scene points (use the learned null PC feature).
+    /// The wearer's stature in metres: the skeleton is the package's mean one scaled to it
+    /// (overrides the estimate from the points; like OpenXR's XR_META_body_tracking_calibration).
+    /// Without it, and without --calibration, the stature is estimated from the head's height
+    /// above the floor in the points, else the package's mean stature is used (said on stderr).
+    #[arg(long, conflicts_with = "calibration")]
+    pub height: Option<f32>,
+    /// Do not give the scene points to the model (use the learned null PC feature); they still
+    /// tell the stature estimate.
     #[arg(long)]
     pub no_pc: bool,
     /// Lift feet below the floor found in the points onto it (two-bone IK; hmd2-core `contact`).
@@ -150,12 +157,15 @@ pub(crate) fn run_offline(a: &InferArgs, model: &Path) -> Result<Inferred> {
     #[allow(non_snake_case)]
     let (times, T_world_head) = seq.T_world_head_at(hmd2_core::ENGINE_FPS)?;
     let n = T_world_head.len();
-    let points: Vec<Vec3> = if a.no_pc {
-        Vec::new()
-    } else {
-        seq.points.as_ref().map(|p| p.filtered(ConfidenceFilter::default())).unwrap_or_default()
+    // With --no-pc the engine does not use the points as a condition (use_pc = false), but they
+    // still tell the wearer's stature.
+    let points: Vec<Vec3> = seq.points.as_ref().map(|p| p.filtered(ConfidenceFilter::default())).unwrap_or_default();
+    // A calibration file gives the offsets; otherwise the engine scales the mean skeleton to the
+    // stature (--height, else estimated from the points).
+    let offsets = match &a.calibration {
+        Some(c) => Some(subject_offsets(&package.skeleton, Some(c))?),
+        None => None,
     };
-    let offsets = subject_offsets(&package.skeleton, a.calibration.as_deref())?;
     let image = match &a.image_embeddings {
         Some(p) => Some(load_image_embeddings(p, a.image_fps, &times)?),
         None => None,
@@ -194,7 +204,8 @@ pub(crate) fn run_offline(a: &InferArgs, model: &Path) -> Result<Inferred> {
         T_world_head: &T_world_head,
         points: (!points.is_empty()).then_some(points.as_slice()),
         image: image.as_ref().map(|(v, d)| (v.as_slice(), *d)),
-        offsets: Some(&offsets),
+        offsets: offsets.as_deref(),
+        height_m: a.height,
     };
     let output = sample_sequence(
         &mut engine,
@@ -327,6 +338,7 @@ pub(crate) fn summary_json(a: &InferArgs, r: &Inferred, model: &Path, untrained:
         "denoiser_graph": r.graph,
         "scene_points": r.points,
         "used_pc": r.output.used_pc,
+        "stature": r.output.stature,
         "floor_contact": r.output.floor.map(|(z, s)| serde_json::json!({
             "floor_z": z, "lifted_leg_frames": s.lifted, "max_lift_m": s.max_lift_m
         })),
@@ -378,6 +390,15 @@ pub fn run(a: &InferArgs) -> Result<()> {
         t.scheduler.as_secs_f64(),
         t.fk.as_secs_f64()
     );
+    let st = &r.output.stature;
+    println!("  stature {}", st.describe());
+    if st.source == hmd2_infer::StatureSource::Default {
+        eprintln!(
+            "note: stature not estimated ({}); the skeleton is the package's mean ({:.2} m); pass --height M to set it",
+            st.note.as_deref().unwrap_or("no estimate"),
+            st.stature_m
+        );
+    }
     for f in files {
         println!("  wrote {}", f.display());
     }

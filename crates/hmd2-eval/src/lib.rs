@@ -2,8 +2,11 @@
 //!
 //! The paper's evaluation (docs/design.md §2.7, supplementary Tab. 1–8, Fig. 2) as a library:
 //! [`evaluate`] runs every model package on every sequence of a split (diffusion models K times
-//! with seeds 0..K), compares with the ground-truth body at the ground truth's bone lengths (as
-//! the paper), and aggregates a [`Report`]; [`write_report`] writes `report.json`, `report.md`
+//! with seeds 0..K) and the standing-mannequin baseline ([`mannequin`]), compares with the
+//! ground-truth body, and aggregates a [`Report`]. Under [`Protocol::Paper`] the models get the
+//! ground truth's bone lengths (as the paper); under [`Protocol::WearerUnknown`] only the head
+//! trajectory and the points, and the skeleton is the engine's stature estimate
+//! ([`hmd2_infer::stature`]; the report's stature error measures it); [`write_report`] writes `report.json`, `report.md`
 //! and PNG plots. `hmd2 eval` is this crate behind command-line flags.
 //!
 //! - [`sequences`]: which sequences (split, style, limit) and loading them;
@@ -50,6 +53,7 @@
 #![warn(missing_docs)]
 
 pub mod error;
+pub mod mannequin;
 pub mod plots;
 pub mod report;
 pub mod run;
@@ -64,7 +68,7 @@ use rayon::prelude::*;
 pub use error::{EvalError, Result};
 pub use hmd2_data::progress::{NoProgress, Progress};
 pub use report::Report;
-pub use run::{ModelRun, SeqStats};
+pub use run::{ModelRun, Protocol, SeqStats};
 pub use sequences::EvalSequence;
 
 /// What to evaluate and how (the options of `hmd2 eval`).
@@ -110,6 +114,12 @@ pub struct EvalConfig {
     pub sweep_samples: usize,
     /// The command line recorded in the report.
     pub command: String,
+    /// Which skeleton the models get: the ground truth's (`paper`) or the engine's stature
+    /// estimate from the head and the points (`wearer-unknown`).
+    pub protocol: Protocol,
+    /// Training sequences (of the split's `train` list, spread over contents) whose upright
+    /// frames make the standing mannequin's pose ([`mannequin`]); 0: no mannequin row.
+    pub mannequin_sequences: usize,
 }
 
 impl EvalConfig {
@@ -135,6 +145,8 @@ impl EvalConfig {
             sweep_sequences: 0,
             sweep_samples: 2,
             command: String::new(),
+            protocol: Protocol::Paper,
+            mannequin_sequences: 40,
         }
     }
 
@@ -220,6 +232,7 @@ pub fn evaluate(config: &EvalConfig, progress: &mut dyn Progress) -> Result<Eval
         samples: config.samples,
         latency: config.latency,
         floor_contact: config.floor_contact,
+        protocol: config.protocol,
     };
     let mut runs = Vec::new();
     for m in &config.models {
@@ -242,12 +255,49 @@ pub fn evaluate(config: &EvalConfig, progress: &mut dyn Progress) -> Result<Eval
         ));
         runs.push(r);
     }
+    if config.mannequin_sequences > 0 {
+        if let Some(r) = run_mannequin(config, &seqs, &mut encoder, progress)? {
+            progress.info(&format!("{}: {:.1} s", r.name, r.seconds));
+            runs.push(r);
+        }
+    }
     let dim = encoder.as_ref().map_or(0, MotionEncoder::dim);
     let gt_stats: Vec<SeqStats> =
         seqs.iter().map(|s| run::sequence_stats(s, &s.gt_positions)).collect::<Result<_>>()?;
     let sweeps = sweeps(config, &base, &seqs, &mut encoder, &gt_features, dim, progress)?;
     let report = report::build(config, &seqs, &runs, &gt_stats, &gt_features, dim, sweeps)?;
     Ok(Evaluation { report, sequences: seqs, runs })
+}
+
+/// The standing mannequin (pose from `config.mannequin_sequences` training sequences, the first
+/// model's skeleton) over the evaluated sequences; `None` (with a warning) without a training list.
+fn run_mannequin(
+    config: &EvalConfig,
+    seqs: &[EvalSequence],
+    encoder: &mut Option<MotionEncoder>,
+    progress: &mut dyn Progress,
+) -> Result<Option<ModelRun>> {
+    let selected =
+        sequences::select(&config.sequences, config.split.as_deref(), "train", None, Some(config.mannequin_sequences));
+    let (dir, names) = match selected {
+        Ok(x) => x,
+        Err(e @ (EvalError::NoSequences { .. } | EvalError::NoSplitList { .. })) => {
+            progress.warn(&format!("no standing-mannequin row: no training sequences ({e})"));
+            return Ok(None);
+        }
+        Err(e) => return Err(e),
+    };
+    progress.info(&format!("standing mannequin: the mean upright pose of {} training sequences", names.len()));
+    let train: Vec<EvalSequence> =
+        names.par_iter().map(|n| sequences::load_sequence(&dir.join(n))).collect::<Result<_>>()?;
+    let pose = mannequin::StandingPose::from_sequences(&train)?;
+    drop(train);
+    let m = &config.models[0];
+    let skeleton = ModelPackage::open(m).map_err(EvalError::model(m))?.skeleton;
+    staged(progress, mannequin::NAME, seqs.len(), |p| {
+        mannequin::run(&pose, &skeleton, config.protocol, seqs, encoder, p)
+    })
+    .map(Some)
 }
 
 /// Runs `f` as one progress stage.
@@ -290,6 +340,7 @@ fn sweeps(
             samples: config.sweep_samples,
             latency: h,
             floor_contact: config.floor_contact,
+            protocol: config.protocol,
         };
         let r = staged(progress, &format!("h = {h}"), sub.len(), |p| run::run_model(m, &options, sub, encoder, p))?;
         lat.push(report::sweep_point("latency", h, &r, gt_features, dim));
@@ -302,6 +353,7 @@ fn sweeps(
             samples: config.sweep_samples,
             latency: config.latency,
             floor_contact: config.floor_contact,
+            protocol: config.protocol,
         };
         let r = staged(progress, &format!("S = {s}"), sub.len(), |p| run::run_model(m, &options, sub, encoder, p))?;
         st.push(report::sweep_point("steps", s, &r, gt_features, dim));

@@ -6,7 +6,15 @@
 //! `mpjpe_cm`, `hand_pe_cm`, `upper_pe_cm`, `lower_pe_cm`, `top5_mpjpe_cm`, `top5_upper_pe_cm`,
 //! `top5_lower_pe_cm`, `floor_pen_cm`, `foot_sliding` (cm/s), `foot_floor_median_cm` (median
 //! |lowest foot − floor|), `fid`, `diversity`,
-//! `ms_per_frame`, `ms_per_denoiser_call`.
+//! `ms_per_frame`, `ms_per_denoiser_call`; added with the protocols (docs/design.md §2.8):
+//! `stature_error_cm` and `stature_error_median_cm` (mean and median over sequences of
+//! |estimated − ground-truth stature|), and, where sequences describe a seat and label sitting
+//! frames, `seat_contact_error_cm` (mean over sitting frames of |generated − ground-truth pelvis
+//! height above the seat|) and `pelvis_above_seat_cm` (the sequences' median generated pelvis
+//! height above the seat, sitting-frame weighted). Top level: `protocol` (`paper` or
+//! `wearer-unknown`) and `stature` ([`StatureSummary`]); each model has `per_category`
+//! (`sit`, `lie`, `step`, `locomotion`, `gestures`: [`crate::sequences::category_of`]). The
+//! standing mannequin ([`crate::mannequin`]) is a model entry of kind `baseline`.
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -63,6 +71,8 @@ pub struct ModelReport {
     pub per_content: BTreeMap<String, Metrics>,
     /// Metrics per style label.
     pub per_style: BTreeMap<String, Metrics>,
+    /// Metrics per evaluation category ([`crate::sequences::category_of`]).
+    pub per_category: BTreeMap<String, Metrics>,
     /// A few metrics per sequence (means over the samples).
     pub per_sequence: Vec<SequenceRow>,
 }
@@ -116,6 +126,93 @@ pub struct Report {
     pub models: Vec<ModelReport>,
     /// `latency` and `steps` sweeps (empty without sweeps).
     pub sweeps: BTreeMap<&'static str, Vec<SweepPoint>>,
+    /// `paper` or `wearer-unknown`.
+    pub protocol: String,
+    /// The stature the skeletons were made from, against the ground truth's (from the first
+    /// model's run; every model of a run gets the same).
+    pub stature: Option<StatureSummary>,
+}
+
+/// The stature estimates of an evaluation (report.json's `stature`).
+#[derive(Debug, Clone, Serialize)]
+pub struct StatureSummary {
+    /// Median over sequences of |estimate − ground truth| (cm).
+    pub median_abs_error_cm: f64,
+    /// Mean over sequences of |estimate − ground truth| (cm).
+    pub mean_abs_error_cm: f64,
+    /// 90th percentile over sequences of |estimate − ground truth| (cm).
+    pub p90_abs_error_cm: f64,
+    /// Mean estimate (m).
+    pub mean_estimate_m: f64,
+    /// Mean ground-truth stature (m).
+    pub mean_ground_truth_m: f64,
+    /// Mean reported 1σ uncertainty (m).
+    pub mean_uncertainty_m: f64,
+    /// Sequences per source (`points`, `default`, `override`, `offsets`).
+    pub sources: BTreeMap<&'static str, usize>,
+    /// Median |error| (cm) over the sequences whose estimate came from the points (`None`
+    /// without any): the default is exact where every ground truth has the package's skeleton.
+    pub points_median_abs_error_cm: Option<f64>,
+    /// One row per sequence.
+    pub per_sequence: Vec<StatureRow>,
+}
+
+/// One sequence's stature estimate.
+#[derive(Debug, Clone, Serialize)]
+pub struct StatureRow {
+    /// The sequence.
+    pub name: String,
+    /// The estimate (m).
+    pub estimate_m: f32,
+    /// Its 1σ uncertainty (m).
+    pub uncertainty_m: f32,
+    /// Where it came from.
+    pub source: &'static str,
+    /// The ground truth's stature by the same rule (m).
+    pub ground_truth_m: f32,
+    /// Why the default was used, when it was.
+    pub note: Option<String>,
+}
+
+fn stature_summary(seqs: &[EvalSequence], run: &ModelRun) -> Option<StatureSummary> {
+    if run.statures.len() != seqs.len() || seqs.is_empty() {
+        return None;
+    }
+    let per_sequence: Vec<StatureRow> = seqs
+        .iter()
+        .zip(&run.statures)
+        .map(|(s, e)| StatureRow {
+            name: s.name.clone(),
+            estimate_m: e.stature_m,
+            uncertainty_m: e.uncertainty_m,
+            source: e.source.as_str(),
+            ground_truth_m: s.gt_stature_m,
+            note: e.note.clone(),
+        })
+        .collect();
+    let err: Vec<f32> = per_sequence.iter().map(|r| 100.0 * (r.estimate_m - r.ground_truth_m).abs()).collect();
+    let mean = |v: &mut dyn Iterator<Item = f64>| {
+        let (s, n) = v.fold((0.0, 0usize), |(s, n), x| (s + x, n + 1));
+        s / n.max(1) as f64
+    };
+    let mut sources = BTreeMap::new();
+    for r in &per_sequence {
+        *sources.entry(r.source).or_insert(0) += 1;
+    }
+    let from_points: Vec<f32> =
+        per_sequence.iter().zip(&err).filter(|(r, _)| r.source == "points").map(|(_, &e)| e).collect();
+    Some(StatureSummary {
+        points_median_abs_error_cm: (!from_points.is_empty())
+            .then(|| hmd2_core::metrics::percentile(&from_points, 50.0) as f64),
+        median_abs_error_cm: hmd2_core::metrics::percentile(&err, 50.0) as f64,
+        mean_abs_error_cm: mean(&mut err.iter().map(|&x| x as f64)),
+        p90_abs_error_cm: hmd2_core::metrics::percentile(&err, 90.0) as f64,
+        mean_estimate_m: mean(&mut per_sequence.iter().map(|r| r.estimate_m as f64)),
+        mean_ground_truth_m: mean(&mut per_sequence.iter().map(|r| r.ground_truth_m as f64)),
+        mean_uncertainty_m: mean(&mut per_sequence.iter().map(|r| r.uncertainty_m as f64)),
+        sources,
+        per_sequence,
+    })
 }
 
 /// Frame-weighted mean of a per-sequence statistic, or the plain mean over sequences (top-5 %).
@@ -151,6 +248,44 @@ fn metrics_of(stats_per_sample: &[Vec<SeqStats>], idx: &[usize]) -> Metrics {
     for (key, get, fw) in table {
         let per: Vec<f64> = stats_per_sample.iter().map(|st| aggregate(st, idx, get, fw)).collect();
         m.insert(key, MeanStd::of(&per));
+    }
+    let stature = |q: Option<f32>| -> Vec<f64> {
+        stats_per_sample
+            .iter()
+            .map(|st| {
+                let v: Vec<f32> = idx.iter().map(|&i| st[i].stature_error_cm).collect();
+                match q {
+                    Some(q) => hmd2_core::metrics::percentile(&v, q) as f64,
+                    None => v.iter().map(|&x| x as f64).sum::<f64>() / v.len().max(1) as f64,
+                }
+            })
+            .collect()
+    };
+    m.insert("stature_error_cm", MeanStd::of(&stature(None)));
+    m.insert("stature_error_median_cm", MeanStd::of(&stature(Some(50.0))));
+    // Seat contact: weighted by each sequence's sitting frames; only where there are some.
+    if idx.iter().any(|&i| stats_per_sample.first().is_some_and(|st| st[i].seat_frames > 0)) {
+        for (key, get) in [
+            ("seat_contact_error_cm", (|s: &SeqStats| s.seat_contact_error_cm) as fn(&SeqStats) -> f32),
+            ("pelvis_above_seat_cm", |s: &SeqStats| s.pelvis_above_seat_cm),
+        ] {
+            let per: Vec<f64> = stats_per_sample
+                .iter()
+                .map(|st| {
+                    let (mut num, mut den) = (0.0, 0.0);
+                    for &i in idx {
+                        num += get(&st[i]) as f64 * st[i].seat_frames as f64;
+                        den += st[i].seat_frames as f64;
+                    }
+                    if den > 0.0 {
+                        num / den
+                    } else {
+                        0.0
+                    }
+                })
+                .collect();
+            m.insert(key, MeanStd::of(&per));
+        }
     }
     m
 }
@@ -214,6 +349,7 @@ pub fn build(
     };
     let by_content = group(|s| &s.content);
     let by_style = group(|s| &s.style);
+    let by_category = group(|s| &s.category);
     let models = runs
         .iter()
         .map(|r| {
@@ -248,6 +384,7 @@ pub fn build(
                 overall,
                 per_content: per(&by_content),
                 per_style: per(&by_style),
+                per_category: per(&by_category),
                 per_sequence,
             }
         })
@@ -261,6 +398,9 @@ pub fn build(
         "top5_mpjpe_cm",
         "top5_upper_pe_cm",
         "top5_lower_pe_cm",
+        "stature_error_cm",
+        "stature_error_median_cm",
+        "seat_contact_error_cm",
     ] {
         ground_truth.remove(k);
     }
@@ -279,10 +419,13 @@ pub fn build(
             "samples": config.samples, "latency_requested": config.latency, "steps": config.steps,
             "motion_encoder": config.motion_encoder, "sweep_sequences": config.sweep_sequences,
             "sweep_samples": config.sweep_samples, "precision": crate::precision_name(config.precision),
+            "protocol": config.protocol.as_str(), "mannequin_sequences": config.mannequin_sequences,
         }),
         ground_truth,
         models,
         sweeps,
+        protocol: config.protocol.as_str().into(),
+        stature: runs.first().and_then(|r| stature_summary(seqs, r)),
     })
 }
 
@@ -318,6 +461,31 @@ fn write_markdown(md: &mut String, r: &Report) -> std::fmt::Result {
     writeln!(md, "# hmd2 evaluation\n")?;
     writeln!(md, "Command: `{}`  \nMachine: {}  \nSettings: {}\n", r.command, r.machine, r.settings)?;
     writeln!(md, "Lengths in cm, foot sliding in cm/s, ± = std over samples; FID/Diversity in the motion-encoder feature space.\n")?;
+    writeln!(
+        md,
+        "Protocol: **{}** ({}).\n",
+        r.protocol,
+        if r.protocol == "paper" {
+            "the models get the ground truth's bone lengths"
+        } else {
+            "the models get only the head trajectory and the points; the skeleton is the engine's stature estimate"
+        }
+    )?;
+    if let Some(st) = &r.stature {
+        let sources: Vec<String> = st.sources.iter().map(|(k, n)| format!("{k}: {n}")).collect();
+        writeln!(
+            md,
+            "Stature: estimate {:.3} m (mean 1σ {:.3} m) vs ground truth {:.3} m; |error| median {:.2} cm, mean {:.2} cm, 90th percentile {:.2} cm, median over the estimates from the points {}; sources {}.\n",
+            st.mean_estimate_m,
+            st.mean_uncertainty_m,
+            st.mean_ground_truth_m,
+            st.median_abs_error_cm,
+            st.mean_abs_error_cm,
+            st.p90_abs_error_cm,
+            st.points_median_abs_error_cm.map_or("–".into(), |e| format!("{e:.2} cm")),
+            sources.join(", ")
+        )?;
+    }
     writeln!(md, "## Models\n")?;
     let cols = [
         "mpjpe_cm",
@@ -363,6 +531,37 @@ fn write_markdown(md: &mut String, r: &Report) -> std::fmt::Result {
             cell(&m.overall, "top5_upper_pe_cm"),
             cell(&m.overall, "top5_lower_pe_cm")
         )?;
+    }
+    if r.models.iter().any(|m| m.overall.contains_key("seat_contact_error_cm")) {
+        writeln!(md, "\n## Seat contact (sitting frames of sequences with a seat)\n")?;
+        writeln!(md, "| model | Seat-contact error ↓ | Pelvis above seat (median) |\n|---|---|---|")?;
+        for m in &r.models {
+            writeln!(
+                md,
+                "| {} | {} | {} |",
+                m.name,
+                cell(&m.overall, "seat_contact_error_cm"),
+                cell(&m.overall, "pelvis_above_seat_cm")
+            )?;
+        }
+        writeln!(md, "| ground truth | | {} |", cell(&r.ground_truth, "pelvis_above_seat_cm"))?;
+    }
+    if let Some(first) = r.models.first() {
+        let header: Vec<&str> = r.models.iter().map(|m| m.name.as_str()).collect();
+        writeln!(md, "\n## Per category, MPJPE / Lower PE\n")?;
+        writeln!(md, "| category | {} |\n|---|{}", header.join(" | "), "---|".repeat(header.len()))?;
+        for c in first.per_category.keys() {
+            let cells: Vec<String> = r
+                .models
+                .iter()
+                .map(|m| {
+                    m.per_category
+                        .get(c)
+                        .map_or("–".into(), |v| format!("{} / {}", cell(v, "mpjpe_cm"), cell(v, "lower_pe_cm")))
+                })
+                .collect();
+            writeln!(md, "| {c} | {} |", cells.join(" | "))?;
+        }
     }
     for (name, points) in &r.sweeps {
         writeln!(md, "\n## Sweep: {name}\n")?;
@@ -430,6 +629,10 @@ mod tests {
             T_world_head: vec![Iso3::IDENTITY; frames],
             points: Vec::new(),
             floor_z: hmd2_data::floor_height(&gt),
+            category: crate::sequences::category_of(name, content, &serde_json::Value::Null, None),
+            seat: None,
+            actions: None,
+            gt_stature_m: hmd2_infer::stature::stature_of(&gt.skeleton, &gt.offsets).unwrap(),
             gt,
             gt_positions,
         }
@@ -463,6 +666,7 @@ mod tests {
             ms_per_frame: 1.5,
             ms_per_denoiser_call: 0.5,
             seconds: 2.0,
+            statures: Vec::new(),
         }
     }
 
@@ -476,7 +680,21 @@ mod tests {
         let r = build(&config, &seqs, &runs, &gt_stats, &[], 0, BTreeMap::new()).unwrap();
         let v = serde_json::to_value(&r).unwrap();
         let keys: Vec<&String> = v.as_object().unwrap().keys().collect();
-        assert_eq!(keys, ["command", "format_version", "ground_truth", "machine", "models", "settings", "sweeps"]);
+        assert_eq!(
+            keys,
+            [
+                "command",
+                "format_version",
+                "ground_truth",
+                "machine",
+                "models",
+                "protocol",
+                "settings",
+                "stature",
+                "sweeps"
+            ]
+        );
+        assert_eq!(v["protocol"], "paper");
         assert_eq!(v["format_version"], 1);
         assert_eq!(v["command"], "hmd2 eval --model model");
         assert_eq!(v["settings"]["frames"], 120);
@@ -496,6 +714,7 @@ mod tests {
             "overall",
             "per_content",
             "per_style",
+            "per_category",
             "per_sequence",
         ] {
             assert!(m.get(k).is_some(), "model entry has no `{k}`");

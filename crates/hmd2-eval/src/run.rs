@@ -7,6 +7,7 @@ use hmd2_core::glam::Vec3;
 use hmd2_core::metrics;
 use hmd2_infer::{
     sample_sequence, Engine, EngineOptions, ModelKind, ModelPackage, MotionEncoder, OfflineInput, OfflineOptions,
+    StatureEstimate,
 };
 use serde::Serialize;
 
@@ -65,6 +66,81 @@ pub struct SeqStats {
     /// The per-frame MPJPE (for the trace plot).
     #[serde(skip)]
     pub per_frame_mpjpe_cm: Vec<f32>,
+    /// Sitting frames scored for seat contact (0: the sequence describes no seat, or no frame
+    /// is labelled sitting).
+    pub seat_frames: usize,
+    /// Seat contact: mean over the sitting frames of |generated − ground-truth pelvis height
+    /// above the seat surface| (cm).
+    pub seat_contact_error_cm: f32,
+    /// Median over the sitting frames of the generated pelvis's height above the seat (cm).
+    pub pelvis_above_seat_cm: f32,
+    /// |estimated − ground-truth stature| (cm, [`hmd2_infer::stature`]); 0 under the `paper`
+    /// protocol, which gives the ground truth's skeleton.
+    pub stature_error_cm: f32,
+}
+
+/// Which skeleton the models get (`hmd2 eval --protocol`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Protocol {
+    /// The paper's: the ground truth's bone offsets.
+    #[default]
+    Paper,
+    /// Only the head trajectory and the points: the skeleton is the engine's stature estimate
+    /// ([`hmd2_infer::stature`]).
+    WearerUnknown,
+}
+
+impl Protocol {
+    /// `paper` or `wearer-unknown`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Paper => "paper",
+            Self::WearerUnknown => "wearer-unknown",
+        }
+    }
+
+    /// The skeleton of a run on `seq`: (offsets to pass to the engine, `None` = the engine's
+    /// estimate).
+    pub fn offsets(self, seq: &EvalSequence) -> Option<&[Vec3]> {
+        match self {
+            Self::Paper => Some(&seq.gt.offsets),
+            Self::WearerUnknown => None,
+        }
+    }
+}
+
+impl std::str::FromStr for Protocol {
+    type Err = EvalError;
+    fn from_str(s: &str) -> Result<Self> {
+        match s {
+            "paper" => Ok(Self::Paper),
+            "wearer-unknown" => Ok(Self::WearerUnknown),
+            _ => Err(EvalError::InvalidOption {
+                option: "protocol (--protocol)",
+                detail: format!("`{s}`: use `paper` or `wearer-unknown`"),
+            }),
+        }
+    }
+}
+
+/// Seat contact over the sitting frames of a sequence with a seat: (frames, mean |Δ pelvis
+/// height above the seat| cm, median generated pelvis height above the seat cm).
+fn seat_stats(seq: &EvalSequence, pred: &[Vec3]) -> (usize, f32, f32) {
+    let (Some(seat), Some(actions)) = (&seq.seat, &seq.actions) else { return (0, 0.0, 0.0) };
+    let (j, p) = (seq.gt.joints(), seq.gt.skeleton.groups.pelvis);
+    let frames = pred.len() / j.max(1);
+    let (mut err, mut above) = (Vec::new(), Vec::new());
+    for (f, a) in actions.iter().enumerate().take(frames) {
+        if crate::sequences::is_sitting(a) {
+            let gen = pred[f * j + p].z - seat.surface_z;
+            let gt = seq.gt_positions[f * j + p].z - seat.surface_z;
+            err.push(100.0 * (gen - gt).abs());
+            above.push(100.0 * gen);
+        }
+    }
+    let mean = |v: &[f32]| v.iter().sum::<f32>() / v.len().max(1) as f32;
+    (err.len(), mean(&err), metrics::percentile(&above, 50.0))
 }
 
 /// The statistics of predicted global joint positions `pred` (frames × joints, m) against a
@@ -76,6 +152,7 @@ pub fn sequence_stats(seq: &EvalSequence, pred: &[Vec3]) -> Result<SeqStats> {
     let bad = |source| EvalError::Metric { what: format!("metrics of sequence {}", seq.name), source };
     let per = |subset: Option<&[usize]>| metrics::per_frame_error_cm(pred, gt, j, subset).map_err(bad);
     let mp = per(None)?;
+    let (seat_frames, seat_contact_error_cm, pelvis_above_seat_cm) = seat_stats(seq, pred);
     let up = per(Some(&g.upper))?;
     let lo = per(Some(&g.lower))?;
     let mean = |v: &[f32]| v.iter().map(|&x| x as f64).sum::<f64>() as f32 / v.len().max(1) as f32;
@@ -99,6 +176,10 @@ pub fn sequence_stats(seq: &EvalSequence, pred: &[Vec3]) -> Result<SeqStats> {
             metrics::percentile(&d, 50.0)
         },
         per_frame_mpjpe_cm: mp,
+        seat_frames,
+        seat_contact_error_cm,
+        pelvis_above_seat_cm,
+        stature_error_cm: 0.0,
     })
 }
 
@@ -120,6 +201,8 @@ pub struct ModelRun {
     pub ms_per_denoiser_call: f64,
     /// Wall-clock time of the run (s).
     pub seconds: f64,
+    /// The stature each sequence's skeleton was made from (per sequence, in order).
+    pub statures: Vec<StatureEstimate>,
 }
 
 /// How to run a model (the options shared by every model of an evaluation).
@@ -133,6 +216,8 @@ pub struct RunOptions<'a> {
     pub latency: usize,
     /// Lift feet onto the floor found in the points.
     pub floor_contact: bool,
+    /// Which skeleton the models get.
+    pub protocol: Protocol,
 }
 
 /// Runs the model package `dir` over `seqs`: one `progress` step per sequence, features
@@ -158,6 +243,7 @@ pub fn run_model(
     let mut used_latency = options.latency;
     let mut frames = 0usize;
     let mut floor_errors = Vec::new();
+    let mut statures = Vec::new();
     for seq in seqs {
         let gt_names: Vec<String> = seq.gt.skeleton.joints.iter().map(|j| j.name.clone()).collect();
         if gt_names != names {
@@ -172,7 +258,8 @@ pub fn run_model(
             T_world_head: &seq.T_world_head,
             points: Some(&seq.points),
             image: None,
-            offsets: Some(&seq.gt.offsets),
+            offsets: options.protocol.offsets(seq),
+            height_m: None,
         };
         let offline = OfflineOptions { latency: options.latency, seed: 0, floor_contact: options.floor_contact };
         let out = sample_sequence(&mut engine, &input, &offline, |_, _| {}).map_err(EvalError::model(dir))?;
@@ -181,8 +268,10 @@ pub fn run_model(
             floor_errors.push(100.0 * (z - seq.floor_z).abs());
         }
         frames += seq.T_world_head.len();
+        let stature_error_cm = 100.0 * (out.stature.stature_m - seq.gt_stature_m).abs();
+        statures.push(out.stature.clone());
         for (s, m) in out.motions.iter().enumerate() {
-            stats[s].push(sequence_stats(seq, &m.global_positions())?);
+            stats[s].push(SeqStats { stature_error_cm, ..sequence_stats(seq, &m.global_positions())? });
             if let Some(e) = encoder.as_mut() {
                 let f = e.features(&m.local_rotations, m.joints(), &seq.T_world_head).map_err(|source| {
                     EvalError::Features { what: format!("{name}'s sample {s} of {}", seq.name), source }
@@ -213,5 +302,6 @@ pub fn run_model(
         ms_per_frame: t0.elapsed().as_secs_f64() * 1e3 / frames.max(1) as f64,
         ms_per_denoiser_call: t.denoiser.as_secs_f64() * 1e3 / t.denoiser_calls.max(1) as f64,
         seconds: t0.elapsed().as_secs_f64(),
+        statures,
     })
 }

@@ -30,6 +30,103 @@ pub struct EvalSequence {
     pub gt_positions: Vec<Vec3>,
     /// The ground truth's floor height ([`hmd2_data::floor_height`], m).
     pub floor_z: f32,
+    /// The evaluation category ([`category_of`]): `sit`, `lie`, `step`, `locomotion` or `gestures`.
+    pub category: String,
+    /// The seat the sequence's `hmd2.json` describes, if any ([`Seat`]).
+    pub seat: Option<Seat>,
+    /// Per-frame action labels (60 Hz, the frames of `T_world_head`) from `hmd2.json`, if any.
+    pub actions: Option<Vec<String>>,
+    /// The ground-truth skeleton's stature by the engine's rule ([`hmd2_infer::stature::stature_of`], m).
+    pub gt_stature_m: f32,
+}
+
+/// A seat described by a sequence's `hmd2.json`:
+/// `"scene": {"kind": "samp", "category": "...", "seat_height_m": h}` (optionally `"floor_z_world"`
+/// beside it; otherwise the ground truth's floor). Sequences without one have no seat metric.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Seat {
+    /// The prop category (`armchair`, `sofa`, …).
+    pub category: String,
+    /// The seat surface's height (m, world z).
+    pub surface_z: f32,
+}
+
+/// Whether a per-frame action label means sitting (`sit`, `Sit`, `sitting`, …).
+pub fn is_sitting(label: &str) -> bool {
+    label.to_ascii_lowercase().starts_with("sit")
+}
+
+/// The per-frame action labels of `hmd2.json`, resampled to `frames` frames by index
+/// proportion. Tolerant: `"actions"` (or `"action_labels"`) may be an array of strings (one
+/// per frame at any rate), `{"labels": [...]}`, or an object of per-frame scores by label
+/// (`{"Sit": [0, 0.2, …], "Walk": […]}`, the highest score per frame wins); anything else is
+/// ignored (`None`).
+pub fn actions_of(meta: &serde_json::Value, frames: usize) -> Option<Vec<String>> {
+    let v = meta.get("actions").or_else(|| meta.get("action_labels"))?;
+    let v = v.get("labels").unwrap_or(v);
+    let per_frame: Vec<String> = if let Some(a) = v.as_array() {
+        a.iter().map(|x| x.as_str().map(String::from)).collect::<Option<Vec<_>>>()?
+    } else if let Some(o) = v.as_object() {
+        let cols: Vec<(&String, Vec<f64>)> = o
+            .iter()
+            .filter_map(|(k, x)| Some((k, x.as_array()?.iter().map(|y| y.as_f64().unwrap_or(0.0)).collect())))
+            .collect();
+        let n = cols.iter().map(|c| c.1.len()).min()?;
+        (0..n)
+            .map(|i| cols.iter().max_by(|a, b| a.1[i].total_cmp(&b.1[i])).map(|c| c.0.clone()).unwrap_or_default())
+            .collect()
+    } else {
+        return None;
+    };
+    if per_frame.is_empty() || frames == 0 {
+        return None;
+    }
+    Some((0..frames).map(|i| per_frame[(i * per_frame.len() / frames).min(per_frame.len() - 1)].clone()).collect())
+}
+
+/// The seat of `hmd2.json`'s `scene` (see [`Seat`]), with `floor_z` the floor it stands on.
+pub fn seat_of(meta: &serde_json::Value, floor_z: f32) -> Option<Seat> {
+    let scene = meta.get("scene")?;
+    let h = scene.get("seat_height_m")?.as_f64()? as f32;
+    let floor = scene.get("floor_z_world").and_then(|f| f.as_f64()).map_or(floor_z, |f| f as f32);
+    h.is_finite().then(|| Seat {
+        category: scene.get("category").and_then(|c| c.as_str()).unwrap_or("seat").to_string(),
+        surface_z: floor + h,
+    })
+}
+
+/// The evaluation category of a sequence, from its `hmd2.json`:
+/// - a `scene` of kind `samp`: `step` for a `platform` (or `step`) prop; `lie` when an action
+///   label says lying (`lie…`, `liedown`) or the name does; otherwise `sit` (armchair, chair,
+///   stool, sofa, table);
+/// - otherwise by the `content` label (its part after the last `_`: Bandai-Namco's are
+///   `dataset-N_<motion>`): `locomotion` for walk…, run, dash, jog; `sit`/`lie` for
+///   contents saying so; everything else (waves, raised hands, bows, punches, kicks, dance) is
+///   `gestures`.
+pub fn category_of(name: &str, content: &str, meta: &serde_json::Value, actions: Option<&[String]>) -> String {
+    let lower = |s: &str| s.to_ascii_lowercase();
+    let lies = |s: &str| lower(s).starts_with("lie") || lower(s).contains("liedown") || lower(s).contains("lying");
+    if let Some(scene) = meta.get("scene").filter(|s| s.get("kind").and_then(|k| k.as_str()) == Some("samp")) {
+        let cat = lower(scene.get("category").and_then(|c| c.as_str()).unwrap_or(""));
+        if cat.contains("platform") || cat.contains("step") {
+            return "step".into();
+        }
+        if lies(name) || actions.is_some_and(|a| a.iter().any(|l| lies(l.as_str()))) {
+            return "lie".into();
+        }
+        return "sit".into();
+    }
+    // Bandai-Namco contents are `dataset-N_<motion>`: the motion after the last `_`.
+    let c = lower(content.rsplit('_').next().unwrap_or(content));
+    if c.starts_with("sit") {
+        "sit".into()
+    } else if lies(&c) {
+        "lie".into()
+    } else if ["walk", "run", "dash", "jog"].iter().any(|k| c.starts_with(k)) {
+        "locomotion".into()
+    } else {
+        "gestures".into()
+    }
 }
 
 /// Loads one sequence folder (Aria layout with `body/`, as `hmd2 dataset` writes it).
@@ -64,13 +161,21 @@ pub fn load_sequence(dir: &Path) -> Result<EvalSequence> {
         .unwrap_or_default();
     let label = |k: &str| meta[k].as_str().unwrap_or("unknown").to_string();
     let gt_positions = gt.global_positions();
+    let floor_z = hmd2_data::floor_height(&gt);
+    let actions = actions_of(&meta, n);
+    let gt_stature_m = hmd2_infer::stature::stature_of(&gt.skeleton, &gt.offsets)
+        .map_err(|source| EvalError::Model { path: dir.to_path_buf(), source })?;
     Ok(EvalSequence {
+        category: category_of(&seq.name, &label("content"), &meta, actions.as_deref()),
+        seat: seat_of(&meta, floor_z),
+        actions,
+        gt_stature_m,
         name: seq.name.clone(),
         content: label("content"),
         style: label("style"),
         T_world_head: heads[..n].to_vec(),
         points: seq.points.as_ref().map(|p| p.filtered(ConfidenceFilter::default())).unwrap_or_default(),
-        floor_z: hmd2_data::floor_height(&gt),
+        floor_z,
         gt,
         gt_positions,
     })
@@ -204,6 +309,27 @@ mod tests {
         // One per content first (dance, run, walk), sorted by name.
         let (_, three) = select(tmp.path(), None, "test", Some("old"), Some(3)).unwrap();
         assert_eq!(three, ["a", "c", "d"]);
+    }
+
+    #[test]
+    fn labels_categories_and_seats_are_read_tolerantly() {
+        let samp = serde_json::json!({"scene": {"kind": "samp", "category": "sofa", "seat_height_m": 0.45},
+            "actions": {"Walk": [1.0, 0.6, 0.0, 0.0], "Sit": [0.0, 0.4, 1.0, 1.0]}});
+        let a = actions_of(&samp, 8).unwrap();
+        assert_eq!(a, ["Walk", "Walk", "Walk", "Walk", "Sit", "Sit", "Sit", "Sit"]);
+        assert!(is_sitting(&a[5]) && !is_sitting(&a[0]));
+        assert_eq!(category_of("CapSession_1_sofa", "sofa", &samp, Some(&a)), "sit");
+        assert_eq!(seat_of(&samp, 0.1).unwrap(), Seat { category: "sofa".into(), surface_z: 0.55 });
+        let lie = serde_json::json!({"scene": {"kind": "samp", "category": "sofa"}, "actions": ["Idle", "Liedown"]});
+        assert_eq!(category_of("x", "sofa", &lie, actions_of(&lie, 4).as_deref()), "lie");
+        let step = serde_json::json!({"scene": {"kind": "samp", "category": "platform"}});
+        assert_eq!(category_of("x", "platform", &step, None), "step");
+        assert!(seat_of(&step, 0.0).is_none() && actions_of(&step, 10).is_none());
+        let bandai = serde_json::json!({"content": "walk-turn-left", "actions": 7});
+        assert_eq!(category_of("x", "walk-turn-left", &bandai, None), "locomotion");
+        assert_eq!(category_of("x", "dataset-1_dash", &bandai, None), "locomotion");
+        assert_eq!(category_of("x", "raise-up-both-hands", &bandai, None), "gestures");
+        assert!(actions_of(&bandai, 10).is_none());
     }
 
     #[test]

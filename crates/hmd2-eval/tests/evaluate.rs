@@ -73,7 +73,12 @@ fn evaluation_report_schema_style_filter_and_mean_of_samples() {
     let ev = evaluate(&config, &mut rec).unwrap();
     assert_eq!(rec.lines[0], format!("loading 2 sequences from {}", out.join("sequences").display()));
     assert!(rec.lines[1].starts_with("tiny-random-diffusion: 2 samples, h = 30, S = "), "{}", rec.lines[1]);
-    assert_eq!(rec.stages, [(tiny().display().to_string(), 2, 2)]);
+    assert_eq!(rec.stages[0], (tiny().display().to_string(), 2, 2));
+    // The standing mannequin's row: its pose from the training list, run on the same sequences.
+    assert_eq!(rec.stages[1], ("standing-mannequin".to_string(), 2, 2));
+    let last = ev.report.models.last().unwrap();
+    assert_eq!((last.name.as_str(), last.settings.kind.as_str()), ("standing-mannequin", "baseline"));
+    assert!(last.overall["mpjpe_cm"].mean > 0.0 && last.per_category.contains_key("locomotion"));
     assert!(rec.warnings[0].starts_with("no FID/Diversity ("), "{:?}", rec.warnings);
 
     let report = tmp.path().join("report");
@@ -104,6 +109,19 @@ fn evaluation_report_schema_style_filter_and_mean_of_samples() {
 
     // `style` keeps the sequences of one style, and `mean_of_samples` scores one body, the mean
     // of the K samples; an unknown style is refused.
+    // Under `paper` the skeleton is the ground truth's: no stature error.
+    assert_eq!(ev.report.protocol, "paper");
+    assert_eq!(ev.report.stature.as_ref().unwrap().sources["offsets"], 2);
+    assert_eq!(m["overall"]["stature_error_cm"]["mean"], 0.0);
+    // `wearer-unknown`: the engine's estimate from the head and the points.
+    let mut wu = config.clone();
+    wu.protocol = hmd2_eval::Protocol::WearerUnknown;
+    let ev_wu = evaluate(&wu, &mut NoProgress).unwrap();
+    let st = ev_wu.report.stature.as_ref().unwrap();
+    assert_eq!(st.per_sequence.len(), 2);
+    assert!(st.median_abs_error_cm.is_finite() && st.median_abs_error_cm < 10.0, "{st:?}");
+    assert!(ev_wu.report.models.iter().all(|m| m.overall.contains_key("stature_error_cm")));
+
     config.style = Some("dataset-2_elderly".into());
     config.limit = Some(1);
     config.mean_of_samples = true;

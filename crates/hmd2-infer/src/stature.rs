@@ -69,19 +69,18 @@ use hmd2_core::{Iso3, Skeleton};
 
 use crate::error::{InferError, Result};
 
-/// Chin height as a fraction of stature (Drillis & Contini; the head joint's level).
-pub const HEAD_JOINT_FRACTION: f32 = 0.870;
-/// Ankle (lateral malleolus) height as a fraction of stature (Drillis & Contini).
-pub const ANKLE_FRACTION: f32 = 0.039;
+pub use hmd2_core::skeleton::{ANKLE_FRACTION, HEAD_JOINT_FRACTION};
 
-/// Median over the training sequences of (90th-percentile upright head height above the floor
-/// in the points) / (the ground-truth skeleton's [`straight_head_height`]), measured on the
-/// `train` split of `data/bandai-v2` (`hmd2 dataset … --trajectory-noise --split v2`) by
+/// Median over training sequences of (90th-percentile upright head height above the floor in
+/// the points) / (the ground-truth skeleton's [`straight_head_height`]): 1.040 over the 152 of
+/// 304 `train`-split sequences of `data/bandai-v2` (`hmd2 dataset … --trajectory-noise --split
+/// v2`, Bandai-Namco) that had an estimate (the others run or are under 1 s upright); above 1
+/// because that data's floor is at the planted toe joint, below the ankle. Measured again by
 /// `cargo run --release -p hmd2-eval --example stature_calibration -- data/bandai-v2`
 /// (docs/journal/2026-12-18-wearer-unknown.md).
-pub const STANDING_RATIO: f32 = 0.9955;
-/// Spread (1.4826 · MAD) of that ratio over the same sequences.
-pub const STANDING_RATIO_SPREAD: f32 = 0.0060;
+pub const STANDING_RATIO: f32 = 1.040;
+/// Spread (1.4826 · MAD) of that ratio over the same sequences (5th–95th percentile 1.006–1.056).
+pub const STANDING_RATIO_SPREAD: f32 = 0.011;
 
 /// Where a stature came from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -187,45 +186,15 @@ impl Default for StatureConfig {
 }
 
 /// The head joint's height above the ankles with every segment straight and vertical (m; see the
-/// module docs). Needs a skeleton whose feet name two-bone legs ([`hmd2_core::contact::legs`]).
+/// module docs): [`Skeleton::straight_head_height`], the one definition, in hmd2-core.
 pub fn straight_head_height(skeleton: &Skeleton, offsets: &[Vec3]) -> Result<f32> {
-    if offsets.len() != skeleton.len() {
-        return Err(InferError::invalid(
-            "stature offsets",
-            format!("{} offsets for {} joints", offsets.len(), skeleton.len()),
-        ));
-    }
-    let (head, pelvis) = (skeleton.head(), skeleton.groups.pelvis);
-    let mut spine = 0.0;
-    let mut j = head;
-    let mut first_spine = head;
-    while j != pelvis {
-        spine += offsets[j].length();
-        first_spine = j;
-        match skeleton.joints[j].parent {
-            Some(p) => j = p,
-            None => {
-                return Err(InferError::invalid(
-                    "stature skeleton",
-                    format!("the head joint of `{}` is not below its pelvis", skeleton.name),
-                ))
-            }
-        }
-    }
-    let up = offsets[first_spine].try_normalize().unwrap_or(Vec3::Z);
-    let legs = hmd2_core::contact::legs(skeleton)?;
-    let mut leg = 0.0;
-    for l in &legs {
-        let drop = -offsets[l.hip].dot(up);
-        leg += drop + offsets[l.knee].length() + offsets[l.ankle].length();
-    }
-    Ok(spine + leg / legs.len() as f32)
+    Ok(skeleton.straight_head_height(offsets)?)
 }
 
-/// The stature of a skeleton with these offsets (m): [`straight_head_height`] /
-/// (`HEAD_JOINT_FRACTION` − `ANKLE_FRACTION`).
+/// The stature of a skeleton with these offsets (m): [`Skeleton::stature_m`],
+/// [`straight_head_height`] / (`HEAD_JOINT_FRACTION` − `ANKLE_FRACTION`).
 pub fn stature_of(skeleton: &Skeleton, offsets: &[Vec3]) -> Result<f32> {
-    Ok(straight_head_height(skeleton, offsets)? / (HEAD_JOINT_FRACTION - ANKLE_FRACTION))
+    Ok(skeleton.stature_m(offsets)?)
 }
 
 /// The package skeleton's own stature ([`StatureSource::Default`]).

@@ -15,9 +15,13 @@ fn angle(a: glam::Quat, b: glam::Quat) -> f32 {
     hmd2_core::rotation::angle_between_rad(a, b)
 }
 
+/// The stature the comparisons of offline and streaming runs fix, so both use one skeleton (the
+/// tracker's own estimate changes as the points and frames come in).
+const HEIGHT_M: f32 = 1.7;
+
 fn offline(poses: &[Iso3], points: Option<&[Vec3]>, latency: usize, seed: u64, k: usize) -> Vec<hmd2_core::Motion> {
     let mut e = engine(k);
-    let input = OfflineInput { T_world_head: poses, points, image: None, offsets: None, height_m: None };
+    let input = OfflineInput { T_world_head: poses, points, image: None, offsets: None, height_m: Some(HEIGHT_M) };
     sample_sequence(&mut e, &input, &OfflineOptions { latency, seed, ..Default::default() }, |_, _| {}).unwrap().motions
 }
 
@@ -158,6 +162,7 @@ fn streaming_matches_offline_on_the_same_frames() {
     let mut t = tracker(TrackerConfig {
         seed: 5,
         latency: Some(10),
+        height_m: Some(HEIGHT_M),
         scene: SceneConfig { dedup_cell_m: None, ..Default::default() },
         ..Default::default()
     });
@@ -556,4 +561,42 @@ fn the_pc_threads_error_comes_back_with_its_source() {
     // Inline, the same problem is the voxel error itself.
     let e = sample_sequence_single_thread(&mut engine(1), &input, &o, |_, _| {}).unwrap_err();
     assert!(matches!(e, InferError::Voxel(_)), "{e:?}");
+}
+
+#[test]
+fn the_tracker_estimates_the_stature_from_the_points_and_counts_skeleton_changes() {
+    runtime();
+    let (poses, points) = walk(900, 5);
+    let mut t =
+        hmd2_infer::Tracker::new(engine(1), hmd2_infer::TrackerConfig { latency: Some(10), ..Default::default() })
+            .unwrap();
+    assert_eq!(t.stature().source, hmd2_infer::StatureSource::Default);
+    assert_eq!(t.skeleton_version(), 0);
+    let reader = t.pose_reader();
+    t.add_points(&points);
+    for s in samples(&poses) {
+        t.push(s).unwrap();
+    }
+    t.flush().unwrap();
+    // The walk's head is at a known height above the building's floor: an estimate is adopted.
+    let st = t.stature().clone();
+    assert_eq!(st.source, hmd2_infer::StatureSource::Points, "{st:?}");
+    assert!(t.skeleton_version() >= 1);
+    assert_eq!(reader.skeleton_version(), t.skeleton_version());
+    assert_eq!(reader.stature(), st);
+    let offline = hmd2_infer::stature::estimate(
+        t.skeleton(),
+        &poses,
+        Some(&points),
+        &hmd2_infer::stature::StatureConfig::default(),
+    )
+    .unwrap();
+    assert!((offline.stature_m - st.stature_m).abs() < 0.02, "{offline:?} vs {st:?}");
+    let expect = hmd2_infer::stature::stature_of(t.skeleton(), t.offsets()).unwrap();
+    assert!((expect - st.stature_m).abs() < 1e-3);
+    // A stature given by the caller fixes the skeleton.
+    let t2 =
+        hmd2_infer::Tracker::new(engine(1), hmd2_infer::TrackerConfig { height_m: Some(1.8), ..Default::default() })
+            .unwrap();
+    assert_eq!((t2.stature().source, t2.stature().stature_m), (hmd2_infer::StatureSource::Override, 1.8));
 }

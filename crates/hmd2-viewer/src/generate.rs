@@ -52,6 +52,8 @@ pub struct Generated {
     pub used_pc: bool,
     /// Wall time of the generation (s).
     pub wall_s: f64,
+    /// The wearer's stature the skeleton was scaled to (hmd2-infer's `stature`).
+    pub stature: hmd2_infer::StatureEstimate,
 }
 
 /// Runs the offline sampler (blocking). `progress(done, total)` is called after each window.
@@ -68,8 +70,13 @@ pub fn generate(
     let options =
         EngineOptions { steps: request.steps, samples: request.samples.max(1), use_pc: true, ..Default::default() };
     let mut engine = Engine::new(package, &options)?;
-    let input =
-        OfflineInput { T_world_head, points: (!points.is_empty()).then_some(points), image: None, offsets: None, height_m: None };
+    let input = OfflineInput {
+        T_world_head,
+        points: (!points.is_empty()).then_some(points),
+        image: None,
+        offsets: None,
+        height_m: None,
+    };
     let out = sample_sequence(
         &mut engine,
         &input,
@@ -83,6 +90,7 @@ pub fn generate(
         steps: engine.steps(),
         used_pc: out.used_pc,
         wall_s: t0.elapsed().as_secs_f64(),
+        stature: out.stature,
     })
 }
 
