@@ -315,10 +315,10 @@ impl Retargeter {
         // same reduced name and side that no role took, e.g. Xsens' L3/T12 on another Xsens body.
         let taken: std::collections::BTreeSet<usize> = map.iter().flatten().copied().collect();
         let source_names: Vec<(String, Option<Side>)> = source.joints.iter().map(|j| reduce(&j.name)).collect();
-        for tj in 0..target.len() {
-            if map[tj].is_none() {
-                let want = reduce(&target.joints[tj].name);
-                map[tj] = (0..source.len()).find(|&sj| !taken.contains(&sj) && source_names[sj] == want);
+        for (slot, joint) in map.iter_mut().zip(&target.joints) {
+            if slot.is_none() {
+                let want = reduce(&joint.name);
+                *slot = (0..source.len()).find(|&sj| !taken.contains(&sj) && source_names[sj] == want);
             }
         }
         let shape = |what: &str, n: usize, want: usize| {
