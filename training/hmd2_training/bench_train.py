@@ -1,5 +1,6 @@
 """Training throughput: steps/s (and windows/s) of the shipped runs' model and batch, measured
-from the training log after a warm-up, so setup (PC-feature encoding, statistics) is excluded.
+from the training log after a warm-up, so setup (PC-feature encoding, statistics) is excluded,
+and the process CPU seconds per step (robust to other processes on a shared machine).
 
     python -m hmd2_training.bench_train --data ../data/bench-120/tensors --steps 50 --warmup 10 [--device cuda --batch 256]
 
@@ -10,8 +11,10 @@ PC autoencoder trained here for 20 steps). Prints one JSON line per kind.
 import argparse
 import dataclasses
 import json
+import os
 import pathlib
 import tempfile
+import time
 
 import torch
 
@@ -37,14 +40,24 @@ def bench(data, kind, steps, warmup, tmp, threads=1, batch=32, width=128, layers
         if not (ae / "model.pt").exists():
             train(TrainConfig(data=str(data), out=str(ae), kind="pc_autoencoder", batch=128, max_steps=20,
                               log_every=10 ** 9, val_every=10 ** 9, ckpt_every=10 ** 9, lr=1e-3, threads=threads))
+    # The warm-up steps, then (resumed from ckpt.pt) the measured ones: the process CPU time of the
+    # second call is the steps' cost (plus a resume's setup, small here), less sensitive to other
+    # processes on a shared machine than the wall time, which the log also gives.
+    train(dataclasses.replace(cfg, max_steps=warmup), pc_ae_dir=ae)
+    c0 = time.process_time()
     train(cfg, pc_ae_dir=ae)
-    log = {r["step"]: r for r in map(json.loads, (pathlib.Path(cfg.out) / "log.jsonl").read_text().splitlines())}
-    seconds = (log[steps]["minutes"] - log[warmup]["minutes"]) * 60
-    device = json.loads((pathlib.Path(cfg.out) / "phases.jsonl").read_text().splitlines()[-1]).get("device", "cpu")
-    return {"kind": kind, "batch": batch, "width": width, "layers": layers, "steps": steps - warmup,
-            "seconds": round(seconds, 2), "steps_per_s": round((steps - warmup) / seconds, 3),
-            "windows_per_s": round(batch * (steps - warmup) / seconds, 1), "threads": threads, "device": device,
-            "torch": torch.__version__}
+    cpu = time.process_time() - c0
+    out = pathlib.Path(cfg.out)
+    log = {r["step"]: r for r in map(json.loads, (out / "log.jsonl").read_text().splitlines())}
+    seconds = (log[steps]["minutes"] - log[warmup + 1]["minutes"]) * 60
+    n = steps - warmup - 1
+    phases = out / "phases.jsonl"
+    device = json.loads(phases.read_text().splitlines()[-1]).get("device", "cpu") if phases.exists() else "cpu"
+    return {"kind": kind, "batch": batch, "width": width, "layers": layers, "steps": n,
+            "seconds": round(seconds, 2), "steps_per_s": round(n / seconds, 3),
+            "windows_per_s": round(batch * n / seconds, 1),
+            "cpu_s_per_step": round(cpu / (steps - warmup), 4), "threads": threads, "device": device,
+            "load": os.getloadavg()[0], "torch": torch.__version__}
 
 
 def main():

@@ -68,8 +68,10 @@ def select(run, pc_ae, sequences, limit, every, averages, steps, samples, hmd2, 
                             *(["--style", style] if style else []),
                             "--report", str(tmp / f"report{i}"), *models], check=True)
             report = json.loads((tmp / f"report{i}" / "report.json").read_text())
-            per_set[str(seqs)] = {m["name"]: {k: m["overall"][k]["mean"] for k in ("mpjpe_cm", "lower_pe_cm", "hand_pe_cm", "fid")}
-                                  for m in report["models"]}
+            # FID is absent when the set is too small for it (a tiny try): NaN, not a failure.
+            per_set[str(seqs)] = {m["name"]: {k: m["overall"].get(k, {}).get("mean", float("nan"))
+                                              for k in ("mpjpe_cm", "lower_pe_cm", "hand_pe_cm", "fid")}
+                                  for m in report["models"] if m["name"] in cands}  # not eval's baselines
     sets = list(per_set.values())
     rows = {n: {k: sum(s[n][k] for s in sets) / len(sets) for k in sets[0][n]} for n in sets[0]}
     best = min(rows, key=lambda n: rows[n]["mpjpe_cm"])
