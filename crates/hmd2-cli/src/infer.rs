@@ -149,6 +149,26 @@ pub(crate) struct Inferred {
     pub graph: &'static str,
 }
 
+/// On stderr: the outliers dropped from the sequence's points, and a run without usable points
+/// (no point file, or none passes the filter): it goes on without the scene (docs/design.md §8).
+pub(crate) fn warn_points(seq: &Sequence, points: &[Vec3]) {
+    if let Some(w) = seq.paths.points.as_deref().and_then(|p| seq.points_dropped.warning(p)) {
+        eprintln!("{w}");
+    }
+    if points.is_empty() {
+        match seq.paths.points.as_deref() {
+            None => eprintln!(
+                "warning: {}: no semidense_points.csv.gz or global_points.csv.gz next to the trajectory; running without the scene",
+                seq.paths.root.display()
+            ),
+            Some(p) => eprintln!(
+                "warning: {}: no usable point (none finite, near and confident enough); running without the scene",
+                p.display()
+            ),
+        }
+    }
+}
+
 /// Loads the sequence and runs the offline sampler.
 pub(crate) fn run_offline(a: &InferArgs, model: &Path) -> Result<Inferred> {
     let t_start = Instant::now();
@@ -160,12 +180,16 @@ pub(crate) fn run_offline(a: &InferArgs, model: &Path) -> Result<Inferred> {
     // With --no-pc the engine does not use the points as a condition (use_pc = false), but they
     // still tell the wearer's stature.
     let points: Vec<Vec3> = seq.points.as_ref().map(|p| p.filtered(ConfidenceFilter::default())).unwrap_or_default();
+    if !a.no_pc {
+        warn_points(&seq, &points);
+    }
     // A calibration file gives the offsets; otherwise the engine scales the mean skeleton to the
     // stature (--height, else estimated from the points).
     let offsets = match &a.calibration {
         Some(c) => Some(subject_offsets(&package.skeleton, Some(c))?),
         None => None,
     };
+
     let image = match &a.image_embeddings {
         Some(p) => Some(load_image_embeddings(p, a.image_fps, &times)?),
         None => None,
@@ -207,6 +231,7 @@ pub(crate) fn run_offline(a: &InferArgs, model: &Path) -> Result<Inferred> {
         offsets: offsets.as_deref(),
         height_m: a.height,
     };
+
     let output = sample_sequence(
         &mut engine,
         &input,
@@ -352,6 +377,7 @@ pub(crate) fn summary_json(a: &InferArgs, r: &Inferred, model: &Path, untrained:
 }
 
 pub fn run(a: &InferArgs) -> Result<()> {
+    hmd2_infer::engine::check_samples(a.samples)?;
     let samples = if a.mean_of_samples { 1 } else { a.samples };
     let (model, untrained) = resolve_model(a.model.as_deref(), false)?;
     let mut inputs: Vec<&Path> = vec![&a.sequence, &model];

@@ -60,7 +60,10 @@ fn print_trajectory(path: &Path) -> anyhow::Result<()> {
 }
 
 fn print_points(path: &Path, filter: ConfidenceFilter) -> anyhow::Result<()> {
-    let pc = aria::read_points(path)?;
+    let (pc, dropped) = aria::read_points_counted(path)?;
+    if let Some(w) = dropped.warning(path) {
+        eprintln!("{w}");
+    }
     let kept = pc.filtered(filter).len();
     println!("points: {}", path.display());
     println!("  raw points: {}", pc.len());

@@ -13,6 +13,8 @@ mod eval;
 mod golden;
 mod infer;
 mod inspect;
+mod limits;
+mod retarget;
 mod voxelize;
 
 /// hmd2 — full-body motion from the head trajectory and SLAM points of AR glasses.
@@ -21,6 +23,8 @@ mod voxelize;
 struct Cli {
     #[command(subcommand)]
     command: Command,
+    #[command(flatten)]
+    limits: limits::LimitArgs,
 }
 
 #[derive(Subcommand)]
@@ -41,10 +45,13 @@ enum Command {
     Eval(eval::EvalArgs),
     /// Engine latency/throughput (streaming h=10, offline h=180) and PyTorch eager side by side.
     Bench(bench::BenchArgs),
+    /// Map a body motion onto another skeleton (matched by name and topology) and write a BVH.
+    Retarget(retarget::RetargetArgs),
 }
 
 fn main() -> anyhow::Result<()> {
     let cli = Cli::parse();
+    cli.limits.apply();
     use_venv_onnxruntime()?;
     match &cli.command {
         Command::Inspect(a) => inspect::run(a),
@@ -55,6 +62,7 @@ fn main() -> anyhow::Result<()> {
         Command::Demo(a) => demo::run(a),
         Command::Bench(a) => bench::run(a),
         Command::Eval(a) => eval::run(a),
+        Command::Retarget(a) => retarget::run(a),
     }
 }
 

@@ -57,6 +57,9 @@ pub fn run(args: &VoxelizeArgs) -> anyhow::Result<()> {
         format!("{}: no semidense_points.csv.gz / global_points.csv.gz next to the trajectory", args.sequence.display())
     })?;
     let filter = ConfidenceFilter { max_inv_dist_std: args.max_inv_dist_std, max_dist_std: args.max_dist_std };
+    if let Some(w) = seq.paths.points.as_deref().and_then(|p| seq.points_dropped.warning(p)) {
+        eprintln!("{w}");
+    }
     let points = cloud.filtered(filter);
     let (_, T_world_head) = seq.T_world_head_at(ENGINE_FPS)?;
     let frames = T_world_head.len();

@@ -37,8 +37,11 @@ pub struct Sequence {
     pub paths: SequencePaths,
     /// The device trajectory (`T_world_device`, ~1 kHz).
     pub trajectory: Trajectory,
-    /// Raw points (apply a [`aria::ConfidenceFilter`] before use).
+    /// Raw points (apply a [`aria::ConfidenceFilter`] before use); outliers already dropped.
     pub points: Option<PointCloud>,
+    /// The points dropped from [`Sequence::points`] as outliers (non-finite, absurdly far;
+    /// docs/design.md §8). Print [`aria::DroppedPoints::warning`].
+    pub points_dropped: aria::DroppedPoints,
     /// Ground-truth body in the trajectory's world frame, when the sequence has one.
     pub body: Option<Motion>,
     /// The device→head calibration in use.
@@ -62,22 +65,33 @@ impl Sequence {
     }
 
     /// Loads a sequence with the default calibration ([`crate::calibration::default_T_device_head`])
-    /// and the default [`aria::TrajectoryLimits`].
+    /// and the [`aria::TrajectoryLimits`] in force ([`crate::io::limits::limits`]).
     pub fn load(root: &Path) -> Result<Self> {
-        Self::load_with_limits(root, &aria::TrajectoryLimits::default())
+        Self::load_with_limits(root, &crate::io::limits::limits().trajectory)
     }
 
     /// [`Sequence::load`] with other trajectory limits.
     pub fn load_with_limits(root: &Path, limits: &aria::TrajectoryLimits) -> Result<Self> {
         let paths = Self::locate(root)?;
         let trajectory = aria::read_trajectory_with_limits(&paths.trajectory, limits)?;
-        let points = paths.points.as_deref().map(aria::read_points).transpose()?;
+        let (points, points_dropped) = match paths.points.as_deref().map(aria::read_points_counted).transpose()? {
+            Some((pc, dropped)) => (Some(pc), dropped),
+            None => (None, aria::DroppedPoints::default()),
+        };
         let body = match paths.body.as_deref() {
             Some(p) => Some(crate::io::read_body(p)?),
             None => None,
         };
         let name = root.file_name().map_or_else(|| root.display().to_string(), |n| n.to_string_lossy().into_owned());
-        Ok(Self { name, paths, trajectory, points, body, T_device_head: crate::calibration::default_T_device_head() })
+        Ok(Self {
+            name,
+            paths,
+            trajectory,
+            points,
+            points_dropped,
+            body,
+            T_device_head: crate::calibration::default_T_device_head(),
+        })
     }
 
     /// `T_world_head` per trajectory sample.

@@ -132,12 +132,30 @@ impl std::fmt::Debug for Engine {
     }
 }
 
+/// Checks a number of samples K before any work: at least 1, at most
+/// [`Limits::max_samples`](hmd2_core::io::limits::Limits::max_samples) in force (memory grows with
+/// K × frames; `--samples 10000` once aborted at 2.65 GB on the 11 s sample).
+pub fn check_samples(samples: usize) -> Result<()> {
+    if samples == 0 {
+        return Err(InferError::invalid("EngineOptions::samples", "must be at least 1"));
+    }
+    let max = hmd2_core::io::limits::limits().max_samples;
+    if samples > max {
+        return Err(InferError::Limit {
+            what: "samples".into(),
+            value: samples,
+            max,
+            limit: "max_samples",
+            option: "max-samples",
+        });
+    }
+    Ok(())
+}
+
 impl Engine {
     /// Opens the package's sessions.
     pub fn new(package: ModelPackage, options: &EngineOptions) -> Result<Self> {
-        if options.samples == 0 {
-            return Err(InferError::invalid("EngineOptions::samples", "must be at least 1"));
-        }
+        check_samples(options.samples)?;
         let m = &package.manifest;
         let (model, steps) = match package.kind {
             ModelKind::Diffusion => {

@@ -84,6 +84,21 @@ pub enum InferError {
         /// What is wrong with it.
         why: String,
     },
+    /// A request beyond a documented limit (docs/design.md §8), e.g. more samples than
+    /// `hmd2_core::io::limits::Limits::max_samples`: memory grows with it.
+    #[error("{what} {value} exceeds the limit of {max} (Limits::{limit}; raise it with --{option})")]
+    Limit {
+        /// What was asked (e.g. `samples`).
+        what: String,
+        /// How much.
+        value: usize,
+        /// The limit in force.
+        max: usize,
+        /// The field of `Limits`.
+        limit: &'static str,
+        /// The CLI option that raises it.
+        option: &'static str,
+    },
     /// The PC feature thread of the offline sampler failed; `source` is its error.
     #[error("PC feature thread: {source}")]
     Worker {

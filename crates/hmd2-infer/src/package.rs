@@ -276,6 +276,15 @@ impl ModelPackage {
                 m.format_version
             )));
         }
+        // Graph files live in the package: a path that leaves it (`../x.onnx`, `/abs/x.onnx`)
+        // would make opening a package run a graph from elsewhere.
+        for (role, g) in &m.graphs {
+            let inside = !g.file.is_empty()
+                && Path::new(&g.file).components().all(|c| matches!(c, std::path::Component::Normal(_)));
+            if !inside {
+                return Err(bad(format!("graph `{role}`: file `{}` is not a path inside the package folder", g.file)));
+            }
+        }
         let kind = match m.kind.as_str() {
             "diffusion" => ModelKind::Diffusion,
             "regressor" => ModelKind::Regressor,
@@ -638,14 +647,37 @@ pub fn repo_root() -> Option<PathBuf> {
     search_roots().into_iter().find(|d| d.join("crates/hmd2-infer").is_dir() && d.join("Cargo.toml").is_file())
 }
 
-/// The shipped default model: the nearest `models/` folder above the current directory or the
-/// executable; `models/DEFAULT` names the default package, else the only package in it.
-/// `Ok(None)` when no `models/` holds a package.
+/// The environment variable naming the folder of model packages [`default_model`] uses instead
+/// of the checkout's `models/`.
+pub const MODELS_DIR_ENV: &str = "HMD2_MODELS";
+
+/// The folder [`default_model`] looks in: `$HMD2_MODELS` when set and non-empty, else `models/`
+/// of the hmd2 checkout ([`repo_root`]) the current directory or the executable is in, else
+/// none. Never any other `models/` folder found by walking up (a `~/models` of something else
+/// would be taken for hmd2's).
+pub fn models_dir() -> Option<PathBuf> {
+    match std::env::var_os(MODELS_DIR_ENV) {
+        Some(v) if !v.is_empty() => Some(PathBuf::from(v)),
+        _ => repo_root().map(|r| r.join("models")),
+    }
+}
+
+/// The shipped default model, from [`models_dir`] (`$HMD2_MODELS`, else the checkout's
+/// `models/`): `DEFAULT` there names the default package (a folder name in it), else the only
+/// package in it. `Ok(None)` when there is no such folder or it holds no package.
 pub fn default_model() -> Result<Option<PathBuf>> {
-    let Some(models) = search_roots().into_iter().map(|d| d.join("models")).find(|d| d.is_dir()) else {
+    let Some(models) = models_dir().filter(|d| d.is_dir()) else {
         return Ok(None);
     };
     if let Ok(name) = std::fs::read_to_string(models.join("DEFAULT")) {
+        let plain = Path::new(name.trim()).components().count() == 1
+            && matches!(Path::new(name.trim()).components().next(), Some(std::path::Component::Normal(_)));
+        if !plain {
+            return Err(InferError::package(
+                &models,
+                format!("DEFAULT names `{}`, which is not a folder name inside {}", name.trim(), models.display()),
+            ));
+        }
         let p = models.join(name.trim());
         if !p.join("manifest.json").is_file() {
             return Err(InferError::package(

@@ -13,6 +13,7 @@ use std::path::{Path, PathBuf};
 use glam::Vec3;
 
 use crate::error::{Error, ErrorKind, Location, Result};
+use crate::io::limits::{limits, Limits, LineLimited};
 use crate::io::open_maybe_gz;
 use crate::transform::Iso3;
 
@@ -175,7 +176,10 @@ fn csv_error(path: &Path, e: csv::Error) -> Error {
         csv::ErrorKind::UnequalLengths { expected_len, len, .. } => {
             Error::data(path, at, ErrorKind::Truncated, format!("row has {len} fields, the header has {expected_len}"))
         }
-        csv::ErrorKind::Io(_) => Error::data(path, at, ErrorKind::Truncated, format!("cannot read on: {e}")),
+        csv::ErrorKind::Io(io) => match crate::io::limits::line_too_long(io) {
+            Some(l) => crate::io::limits::line_limit_error(path, &l),
+            None => Error::data(path, at, ErrorKind::Truncated, format!("cannot read on: {io}")),
+        },
         _ => Error::data(path, at, ErrorKind::Syntax, e.to_string()),
     }
 }
@@ -188,13 +192,27 @@ fn field<T: std::str::FromStr>(path: &Path, rec: &csv::StringRecord, col: usize,
     })
 }
 
+/// `v` as the `f32` hmd2 stores, which must be finite: the check is in the target type, so `1e308`
+/// (finite as f64, infinite as f32) is refused here, naming the file and the line.
 fn finite(path: &Path, rec: &csv::StringRecord, v: f64, name: &str) -> Result<f32> {
-    if v.is_finite() {
-        Ok(v as f32)
+    let x = v as f32;
+    if x.is_finite() {
+        Ok(x)
     } else {
         let line = rec.position().map_or(0, |p| p.line());
-        Err(Error::data(path, Location::Line(line), ErrorKind::NotFinite, format!("column `{name}` is {v}")))
+        let what = if v.is_finite() { format!("{v}, beyond the range of a 32-bit float") } else { v.to_string() };
+        Err(Error::data(path, Location::Line(line), ErrorKind::NotFinite, format!("column `{name}` is {what}")))
     }
+}
+
+/// A CSV reader of MPS text: no quoting (MPS never quotes, and a quoted field could hold any
+/// number of newlines), every line bounded by [`Limits::max_line_bytes`].
+fn csv_reader<R: Read>(input: R, max_line_bytes: usize) -> csv::Reader<LineLimited<R>> {
+    csv::ReaderBuilder::new()
+        .has_headers(true)
+        .flexible(false)
+        .quoting(false)
+        .from_reader(LineLimited::new(input, max_line_bytes))
 }
 
 /// Limits on a trajectory's timing (docs/design.md §8): values real recordings never reach, so
@@ -218,9 +236,10 @@ impl Default for TrajectoryLimits {
     }
 }
 
-/// Reads `closed_loop_trajectory.csv` (or `.csv.gz`) within the default [`TrajectoryLimits`].
+/// Reads `closed_loop_trajectory.csv` (or `.csv.gz`) within the [`TrajectoryLimits`] in force
+/// ([`crate::io::limits::limits`]).
 pub fn read_trajectory(path: &Path) -> Result<Trajectory> {
-    read_trajectory_with_limits(path, &TrajectoryLimits::default())
+    read_trajectory_with_limits(path, &limits().trajectory)
 }
 
 /// [`read_trajectory`] within the given limits.
@@ -246,7 +265,7 @@ pub fn check_trajectory_limits(traj: &Trajectory, path: &Path, limits: &Trajecto
                 line(i),
                 ErrorKind::Limit,
                 format!(
-                    "a gap of {gap:.3} s after the previous row exceeds the limit of {} s (TrajectoryLimits::max_gap_s)",
+                    "a gap of {gap:.3} s after the previous row exceeds the limit of {} s (TrajectoryLimits::max_gap_s; raise it with --max-gap-s)",
                     limits.max_gap_s
                 ),
             ));
@@ -258,7 +277,7 @@ pub fn check_trajectory_limits(traj: &Trajectory, path: &Path, limits: &Trajecto
                 line(i),
                 ErrorKind::Limit,
                 format!(
-                    "the trajectory spans {span:.0} s, over the limit of {} s (TrajectoryLimits::max_span_s)",
+                    "the trajectory spans {span:.0} s, over the limit of {} s (TrajectoryLimits::max_span_s; raise it with --max-span-s)",
                     limits.max_span_s
                 ),
             ));
@@ -275,7 +294,7 @@ pub fn check_trajectory_limits(traj: &Trajectory, path: &Path, limits: &Trajecto
                 Location::Field("tracking_timestamp_us".into()),
                 ErrorKind::Limit,
                 format!(
-                    "median rate {rate:.3} Hz is below {} Hz (TrajectoryLimits::min_median_rate_hz); are the timestamps in microseconds?",
+                    "median rate {rate:.3} Hz is below {} Hz (TrajectoryLimits::min_median_rate_hz; lower it with --min-median-rate-hz); are the timestamps in microseconds?",
                     limits.min_median_rate_hz
                 ),
             ));
@@ -288,7 +307,7 @@ pub fn check_trajectory_limits(traj: &Trajectory, path: &Path, limits: &Trajecto
 /// input in errors. For in-memory input (tests, fuzzing). No [`TrajectoryLimits`] are applied
 /// (see [`check_trajectory_limits`]).
 pub fn read_trajectory_from_reader<R: Read>(input: R, path: &Path) -> Result<Trajectory> {
-    let mut rdr = csv::ReaderBuilder::new().has_headers(true).flexible(false).from_reader(input);
+    let mut rdr = csv_reader(input, limits().max_line_bytes);
     let headers = rdr.headers().map_err(|e| csv_error(path, e))?.clone();
     let cols = Columns::new(path, &headers)?;
     let t_col = cols.require("tracking_timestamp_us")?;
@@ -363,15 +382,59 @@ pub fn read_trajectory_from_reader<R: Read>(input: R, path: &Path) -> Result<Tra
     Ok(traj)
 }
 
-/// Reads `semidense_points.csv.gz` / `global_points.csv.gz` (all points, with uncertainties).
+/// The points a reader dropped as outliers (docs/design.md §8): data, not errors. The CLI
+/// prints a warning with the counts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct DroppedPoints {
+    /// A position or uncertainty is NaN, infinite, or beyond the range of an `f32`.
+    pub not_finite: usize,
+    /// Farther from the world origin than [`Limits::max_point_distance_m`].
+    pub too_far: usize,
+}
+
+impl DroppedPoints {
+    /// All dropped points.
+    pub fn total(&self) -> usize {
+        self.not_finite + self.too_far
+    }
+
+    /// A warning for a person (`None` when nothing was dropped).
+    pub fn warning(&self, path: &Path) -> Option<String> {
+        (self.total() > 0).then(|| {
+            format!(
+                "warning: {}: dropped {} point(s) as outliers ({} not finite, {} farther than {} m from the origin)",
+                path.display(),
+                self.total(),
+                self.not_finite,
+                self.too_far,
+                limits().max_point_distance_m
+            )
+        })
+    }
+}
+
+/// Reads `semidense_points.csv.gz` / `global_points.csv.gz` (all points, with uncertainties);
+/// outliers are dropped silently (see [`read_points_counted`] for their count).
 pub fn read_points(path: &Path) -> Result<PointCloud> {
-    read_points_from_reader(open_maybe_gz(path)?, path)
+    read_points_counted(path).map(|(pc, _)| pc)
+}
+
+/// [`read_points`], with the count of the points dropped as outliers: non-finite values and
+/// positions farther than [`Limits::max_point_distance_m`]. A file with more than
+/// [`Limits::max_points`] rows, or a line longer than [`Limits::max_line_bytes`], is an error.
+pub fn read_points_counted(path: &Path) -> Result<(PointCloud, DroppedPoints)> {
+    read_points_with(open_maybe_gz(path)?, path, &limits())
 }
 
 /// [`read_points`] from any reader of CSV text (already decompressed); `path` only names the input
 /// in errors.
 pub fn read_points_from_reader<R: Read>(input: R, path: &Path) -> Result<PointCloud> {
-    let mut rdr = csv::ReaderBuilder::new().has_headers(true).flexible(false).from_reader(input);
+    read_points_with(input, path, &limits()).map(|(pc, _)| pc)
+}
+
+/// [`read_points_counted`] from a reader, within the given limits.
+pub fn read_points_with<R: Read>(input: R, path: &Path, lim: &Limits) -> Result<(PointCloud, DroppedPoints)> {
+    let mut rdr = csv_reader(input, lim.max_line_bytes);
     let headers = rdr.headers().map_err(|e| csv_error(path, e))?.clone();
     let cols = Columns::new(path, &headers)?;
     let names = ["px_world", "py_world", "pz_world", "inv_dist_std", "dist_std"];
@@ -380,20 +443,46 @@ pub fn read_points_from_reader<R: Read>(input: R, path: &Path) -> Result<PointCl
         idx[k] = cols.require(n)?;
     }
     let mut pc = PointCloud::default();
+    let mut dropped = DroppedPoints::default();
+    let mut rows = 0usize;
     let mut rec = csv::StringRecord::new();
     while rdr.read_record(&mut rec).map_err(|e| csv_error(path, e))? {
+        rows += 1;
+        if rows > lim.max_points {
+            let line = rec.position().map_or(0, |p| p.line());
+            return Err(crate::io::limits::limit_error(
+                path,
+                Location::Line(line),
+                "the number of points",
+                format!("(more than {})", lim.max_points),
+                "max_points",
+                lim.max_points,
+            ));
+        }
         let mut v = [0.0f32; 5];
         for k in 0..5 {
-            v[k] = finite(path, &rec, field::<f64>(path, &rec, idx[k], names[k])?, names[k])?;
+            // A number that does not parse is a broken file; one that is not finite (in f32) is
+            // an outlier.
+            v[k] = field::<f64>(path, &rec, idx[k], names[k])? as f32;
         }
-        pc.positions.push(Vec3::new(v[0], v[1], v[2]));
+        if !v.iter().all(|x| x.is_finite()) {
+            dropped.not_finite += 1;
+            continue;
+        }
+        let p = Vec3::new(v[0], v[1], v[2]);
+        if p.length() > lim.max_point_distance_m {
+            dropped.too_far += 1;
+            continue;
+        }
+        pc.positions.push(p);
         pc.inv_dist_std.push(v[3]);
         pc.dist_std.push(v[4]);
     }
-    if pc.is_empty() {
+    // Every row dropped is data (an empty cloud, with the count); no row at all is a broken file.
+    if rows == 0 {
         return Err(Error::data(path, Location::Whole, ErrorKind::Empty, "the point file has a header but no points"));
     }
-    Ok(pc)
+    Ok((pc, dropped))
 }
 
 /// The files of one MPS SLAM output folder.

@@ -553,7 +553,21 @@ pub fn glb_to_motion(bytes: &[u8], path: &Path) -> Result<Motion> {
     let mut order = Vec::new();
     let mut stack: Vec<usize> =
         (0..nodes.len()).rev().filter(|&i| is_joint[i] && !parent[i].is_some_and(|p| is_joint[p])).collect();
+    let mut seen = vec![false; nodes.len()];
+    let max_joints = crate::io::limits::limits().max_joints;
     while let Some(i) = stack.pop() {
+        // A node reached twice (a cycle, or two parents) would make this walk endless.
+        if std::mem::replace(&mut seen[i], true) {
+            return Err(bad(ErrorKind::Shape, format!("node {i} is reached twice: the node tree has a cycle")));
+        }
+        crate::io::limits::check(
+            path,
+            Location::Whole,
+            "the number of joints",
+            order.len() + 1,
+            "max_joints",
+            max_joints,
+        )?;
         order.push(i);
         stack.extend(
             nodes[i].children().map(|c| c.index()).filter(|&c| is_joint[c]).collect::<Vec<_>>().into_iter().rev(),
@@ -622,6 +636,8 @@ pub fn glb_to_motion(bytes: &[u8], path: &Path) -> Result<Motion> {
     }
     let times = times.unwrap_or_else(|| vec![0.0]);
     let frames = times.len();
+    let max_frames = crate::io::limits::limits().max_frames;
+    crate::io::limits::check(path, Location::Whole, "the number of animation keys", frames, "max_frames", max_frames)?;
     if frames == 0 {
         return Err(bad(ErrorKind::Empty, "the animation has no keys".into()));
     }

@@ -5,6 +5,7 @@
 pub mod aria;
 pub mod bvh;
 pub mod gltf;
+pub mod limits;
 pub mod motion_npz;
 pub mod mvnx;
 pub mod nymeria;

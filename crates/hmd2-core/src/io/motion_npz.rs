@@ -118,6 +118,11 @@ pub fn read_motions_npz(path: &Path) -> Result<Vec<Motion>> {
         ));
     };
     let (k, n) = (k as usize, n as usize);
+    let lim = crate::io::limits::limits();
+    let at = || field("local_rotations_xyzw");
+    crate::io::limits::check(path, at(), "the number of joints", j, "max_joints", lim.max_joints)?;
+    crate::io::limits::check(path, at(), "the number of frames", n, "max_frames", lim.max_frames)?;
+    crate::io::limits::check(path, at(), "the number of motions", k, "max_samples", lim.max_samples)?;
     if jj as usize != j || offsets.shape != [j as u64, 3] || root.shape != [k as u64, n as u64, 3] {
         return Err(Error::data(
             path,

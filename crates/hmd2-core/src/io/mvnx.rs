@@ -387,6 +387,14 @@ struct PendingFrame {
 fn push_frame(ctx: &Ctx<'_>, rec: &mut MvnxRecording, frame: PendingFrame) -> Result<()> {
     let PendingFrame { time: time_ms, pos, orientation, position } = frame;
     let index = rec.times_ms.len();
+    let max_frames = crate::io::limits::limits().max_frames;
+    if index >= max_frames {
+        return Err(ctx.at(
+            pos,
+            ErrorKind::Limit,
+            format!("more than {max_frames} frames (Limits::max_frames; raise it with --max-frames)"),
+        ));
+    }
     let q = orientation
         .ok_or_else(|| ctx.at(pos, ErrorKind::Missing, format!("normal frame {index} has no <orientation>")))?;
     let p =

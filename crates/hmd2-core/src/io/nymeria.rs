@@ -96,6 +96,18 @@ pub(crate) fn field(key: &str) -> Location {
     Location::Field(format!("key `{key}`"))
 }
 
+/// Collects without trusting the iterator's size hint: npyz's reader reports the count the
+/// array's header claims, and `collect` would reserve that much (a 100-byte npy saying
+/// `shape: (10**12,)` would abort on an 8 TB allocation). Memory grows with the values that are
+/// really there.
+fn collect_unhinted(values: impl Iterator<Item = std::io::Result<f64>>) -> std::io::Result<Vec<f64>> {
+    let mut v = Vec::new();
+    for x in values {
+        v.push(x?);
+    }
+    Ok(v)
+}
+
 /// Numbers of any plain dtype, converted to `f64`.
 fn read_values<R: Read>(path: &Path, key: &str, npy: NpyFile<R>) -> Result<Vec<f64>> {
     let trunc = |e: std::io::Error| Error::data(path, field(key), ErrorKind::Truncated, format!("cannot read: {e}"));
@@ -104,7 +116,7 @@ fn read_values<R: Read>(path: &Path, key: &str, npy: NpyFile<R>) -> Result<Vec<f
             let npy = $npy;
             $(
                 let npy = match npy.try_data::<$t>() {
-                    Ok(r) => return r.map(|v| v.map(|x| x as f64)).collect::<std::io::Result<Vec<f64>>>().map_err(trunc),
+                    Ok(r) => return collect_unhinted(r.map(|v| v.map(|x| x as f64))).map_err(trunc),
                     Err(npy) => npy,
                 };
             )*
@@ -113,7 +125,7 @@ fn read_values<R: Read>(path: &Path, key: &str, npy: NpyFile<R>) -> Result<Vec<f
     }
     let npy = try_as!(npy, f32, f64, i64, i32, i16, i8, u64, u32, u16, u8);
     let npy = match npy.try_data::<bool>() {
-        Ok(r) => return r.map(|v| v.map(|b| if b { 1.0 } else { 0.0 })).collect::<std::io::Result<_>>().map_err(trunc),
+        Ok(r) => return collect_unhinted(r.map(|v| v.map(|b| if b { 1.0 } else { 0.0 }))).map_err(trunc),
         Err(npy) => npy,
     };
     Err(Error::data(path, field(key), ErrorKind::Syntax, format!("unsupported dtype {}", npy.dtype().descr())))
@@ -200,6 +212,8 @@ pub fn read_nymeria_xdata(path: &Path) -> Result<NymeriaBody> {
     let ts = require(&mut archive, path, "timestamps_us")?;
     let n = per_segment_frames(path, "segment_tXYZ", &t_xyz, 3)?;
     let nq = per_segment_frames(path, "segment_qWXYZ", &q_wxyz, 4)?;
+    let max_frames = crate::io::limits::limits().max_frames;
+    crate::io::limits::check(path, field("segment_tXYZ"), "the number of frames", n, "max_frames", max_frames)?;
     if nq != n {
         return Err(Error::data(
             path,

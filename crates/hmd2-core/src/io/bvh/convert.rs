@@ -16,31 +16,33 @@ impl BvhFile {
     /// Bone offsets in metres (hmd2 axes) and the joints folded into the root translation (see the
     /// module docs).
     fn plan(&self, opts: &BvhOptions) -> (Vec<Vec3>, Vec<usize>) {
+        // Linear in the joints (parents come first): a 100k-joint hierarchy once took > 60 s here.
         let n = self.joints.len();
+        let c = self.channel_count();
         let mut child_count = vec![0usize; n];
         for j in &self.joints {
             if let Some(p) = j.parent {
                 child_count[p] += 1;
             }
         }
-        let on_single_chain = |mut j: usize| {
-            while let Some(p) = self.joints[j].parent {
-                if child_count[p] != 1 {
-                    return false;
-                }
-                j = p;
+        // on_single_chain[j]: every ancestor of j has exactly one child.
+        let mut on_single_chain = vec![true; n];
+        for (i, j) in self.joints.iter().enumerate() {
+            if let Some(p) = j.parent.filter(|&p| p < i) {
+                on_single_chain[i] = child_count[p] == 1 && on_single_chain[p];
             }
-            true
-        };
+        }
         let mut offsets = Vec::with_capacity(n);
         let mut folded = Vec::new();
         for (i, j) in self.joints.iter().enumerate() {
+            let has_position = j.channels.iter().any(|ch| matches!(ch, BvhChannel::Position(_)));
             let moves = j.parent.is_some()
+                && has_position
                 && self.frame_count > 0
-                && self.translation_deviation(i) * opts.unit_scale.abs() > FOLD_TOLERANCE_M;
-            if moves && on_single_chain(i) {
+                && self.deviation_with(i, c) * opts.unit_scale.abs() > FOLD_TOLERANCE_M;
+            if moves && on_single_chain[i] {
                 folded.push(i);
-                offsets.push(to_hmd2(self.translation_at(i, 0), opts));
+                offsets.push(to_hmd2(self.translation_with(i, &self.values[..c.min(self.values.len())]), opts));
             } else {
                 offsets.push(to_hmd2(j.offset, opts));
             }
@@ -101,15 +103,16 @@ impl BvhFile {
         let mut rotations = Vec::with_capacity(self.frame_count * n);
         let mut translations = Vec::with_capacity(self.frame_count);
         let mut globals = vec![Quat::IDENTITY; n];
+        let cc = self.channel_count();
         for f in 0..self.frame_count {
-            let vals = self.frame(f);
+            let vals = &self.values[f * cc..(f + 1) * cc];
             let first = rotations.len();
             for rc in &rot_channels {
                 let q = rotation_from_channels(rc, vals);
                 rotations.push((c * q * c_inv).normalize());
             }
             let mut t =
-                if root_has_position { to_hmd2(self.translation_at(0, f), opts) - offsets[0] } else { Vec3::ZERO };
+                if root_has_position { to_hmd2(self.translation_with(0, vals), opts) - offsets[0] } else { Vec3::ZERO };
             if !folded.is_empty() {
                 let local = &rotations[first..];
                 for (i, j) in self.joints.iter().enumerate() {
@@ -122,7 +125,7 @@ impl BvhFile {
                     // `k`'s ancestors form a chain, so shifting the root by the change of `k`'s
                     // translation (in the world) moves exactly `k`'s subtree and that chain.
                     let parent_rot = self.joints[k].parent.map_or(Quat::IDENTITY, |p| globals[p]);
-                    t += parent_rot * (to_hmd2(self.translation_at(k, f), opts) - offsets[k]);
+                    t += parent_rot * (to_hmd2(self.translation_with(k, vals), opts) - offsets[k]);
                 }
             }
             translations.push(t);

@@ -71,7 +71,7 @@ use crate::error::{Error, ErrorKind, Result};
 use crate::rotation::Axis;
 
 pub use convert::{bvh_skeleton, read_bvh_motion};
-pub use parse::{parse_bvh, read_bvh};
+pub use parse::{parse_bvh, parse_bvh_with, read_bvh};
 pub use write::{
     bvh_from_motion, bvh_from_motion_with_layout, write_bvh, write_bvh_file, write_bvh_file_to, write_bvh_to,
 };
@@ -228,8 +228,12 @@ impl BvhFile {
     /// The joint's translation in frame `f` (file units, parent frame): its `OFFSET` with the axes
     /// that have position channels replaced by the channel values.
     pub fn translation_at(&self, joint: usize, f: usize) -> Vec3 {
+        self.translation_with(joint, self.frame(f))
+    }
+
+    /// [`BvhFile::translation_at`] with the frame's values given (no O(joints) channel count).
+    pub(crate) fn translation_with(&self, joint: usize, vals: &[f32]) -> Vec3 {
         let j = &self.joints[joint];
-        let vals = self.frame(f);
         let mut t = j.offset;
         for (k, ch) in j.channels.iter().enumerate() {
             if let BvhChannel::Position(a) = ch {
@@ -242,8 +246,12 @@ impl BvhFile {
     /// Largest difference, over frames and axes, between a joint's position channels and its
     /// `OFFSET` (file units); 0 for a joint without position channels.
     pub fn translation_deviation(&self, joint: usize) -> f32 {
+        self.deviation_with(joint, self.channel_count())
+    }
+
+    /// [`BvhFile::translation_deviation`] with the channel count given.
+    pub(crate) fn deviation_with(&self, joint: usize, c: usize) -> f32 {
         let j = &self.joints[joint];
-        let c = self.channel_count();
         let mut worst = 0.0f32;
         for (k, ch) in j.channels.iter().enumerate() {
             if let BvhChannel::Position(a) = ch {
@@ -277,7 +285,7 @@ impl BvhFile {
                     };
                 }
             }
-            let t = self.translation_at(i, f).as_dvec3();
+            let t = self.translation_with(i, vals).as_dvec3();
             match j.parent {
                 None => {
                     rot.push(r);

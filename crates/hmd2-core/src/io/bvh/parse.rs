@@ -7,6 +7,7 @@ use glam::Vec3;
 
 use super::{BvhChannel, BvhFile, BvhJoint};
 use crate::error::{Error, ErrorKind, Location, Result};
+use crate::io::limits::{self, limits, Limits, LineLimited};
 use crate::io::open_maybe_gz;
 
 /// Whitespace tokens with their line numbers.
@@ -115,6 +116,11 @@ struct Block {
 /// # Ok::<(), hmd2_core::Error>(())
 /// ```
 pub fn parse_bvh(text: &str, source: &Path) -> Result<BvhFile> {
+    parse_bvh_with(text, source, &limits())
+}
+
+/// [`parse_bvh`] within the given limits (joints, channels a frame, frames).
+pub fn parse_bvh_with(text: &str, source: &Path, lim: &Limits) -> Result<BvhFile> {
     // A UTF-8 byte-order mark (some Windows exporters write one) is not part of the text.
     let text = text.strip_prefix('\u{feff}').unwrap_or(text);
     let mut p = Parser { lx: Lexer::new(text), path: source };
@@ -123,14 +129,15 @@ pub fn parse_bvh(text: &str, source: &Path) -> Result<BvhFile> {
         Some(t) if t.eq_ignore_ascii_case("HIERARCHY") => {}
         Some(t) => return Err(p.err(ErrorKind::Syntax, format!("expected HIERARCHY, found `{t}`"))),
     }
-    let joints = parse_hierarchy(&mut p)?;
+    let joints = parse_hierarchy(&mut p, lim)?;
     let (frame_count, frame_time) = parse_motion_header(&mut p)?;
     let channels: usize = joints.iter().map(|j| j.channels.len()).sum();
+    limits::check(source, Location::Line(p.lx.line), "the frame count", frame_count, "max_frames", lim.max_frames)?;
     let values = parse_frames(&mut p, frame_count, channels, text.len())?;
     Ok(BvhFile { source: source.to_path_buf(), joints, frame_time, frame_count, values })
 }
 
-fn parse_hierarchy(p: &mut Parser<'_>) -> Result<Vec<BvhJoint>> {
+fn parse_hierarchy(p: &mut Parser<'_>, lim: &Limits) -> Result<Vec<BvhJoint>> {
     let mut joints: Vec<BvhJoint> = Vec::new();
     // A header (ROOT, JOINT, End Site) read and waiting for its `{`: (joint or None, parent).
     let mut pending: Option<(Option<usize>, usize)>;
@@ -214,6 +221,9 @@ fn parse_hierarchy(p: &mut Parser<'_>) -> Result<Vec<BvhJoint>> {
                 let count: usize = tok
                     .parse()
                     .map_err(|_| p.err(ErrorKind::Syntax, format!("channel count `{tok}` is not a whole number")))?;
+                let at = Location::Line(p.lx.line);
+                let total = channel_total.saturating_add(count);
+                limits::check(p.path, at, "the channel count of a frame", total, "max_channels", lim.max_channels)?;
                 for _ in 0..count {
                     let name = p.need("a channel name")?;
                     let ch = BvhChannel::parse(name)
@@ -234,6 +244,8 @@ fn parse_hierarchy(p: &mut Parser<'_>) -> Result<Vec<BvhJoint>> {
                     return Err(p.err(ErrorKind::Syntax, format!("a second joint named `{name}`")));
                 }
                 let idx = joints.len();
+                let at = Location::Line(p.lx.line);
+                limits::check(p.path, at, "the number of joints", idx + 1, "max_joints", lim.max_joints)?;
                 joints.push(BvhJoint {
                     name,
                     parent: Some(parent),
@@ -422,13 +434,19 @@ fn parse_frames(p: &mut Parser<'_>, frames: usize, channels: usize, text_len: us
 
 /// Reads a `.bvh` or `.bvh.gz` file as written.
 pub fn read_bvh(path: &Path) -> Result<BvhFile> {
+    let lim = limits();
     let mut bytes = Vec::new();
-    open_maybe_gz(path)?.read_to_end(&mut bytes).map_err(|e| Error::io(path, e))?;
+    LineLimited::new(open_maybe_gz(path)?, lim.max_line_bytes).read_to_end(&mut bytes).map_err(|e| {
+        match limits::line_too_long(&e) {
+            Some(l) => limits::line_limit_error(path, &l),
+            None => Error::io(path, e),
+        }
+    })?;
     let text = std::str::from_utf8(&bytes).map_err(|e| {
         let line = bytes[..e.valid_up_to()].iter().filter(|&&b| b == b'\n').count() as u64 + 1;
         Error::data(path, Location::Line(line), ErrorKind::Syntax, "the file is not UTF-8 text")
     })?;
-    parse_bvh(text, path)
+    parse_bvh_with(text, path, &lim)
 }
 
 #[cfg(test)]
@@ -580,11 +598,16 @@ Frame Time: 0.0333333
     #[test]
     fn channel_less_frames_are_bounded_by_the_text() {
         let hierarchy = "HIERARCHY\nROOT Hips\n{\n OFFSET 0 0 0\n CHANNELS 0\n JOINT Head\n {\n  OFFSET 0 60 0\n  CHANNELS 0\n  End Site\n  {\n   OFFSET 0 10 0\n  }\n }\n}\nMOTION\n";
-        for claimed in ["1000000000000", "4611686018427387904"] {
+        // Beyond Limits::max_frames: refused by the limit; within it: by the lines that follow.
+        for (claimed, kind, says) in [
+            ("1000000000000", ErrorKind::Limit, "max_frames"),
+            ("4611686018427387904", ErrorKind::Limit, "max_frames"),
+            ("5000000", ErrorKind::Truncated, "no channels"),
+        ] {
             let text = format!("{hierarchy}Frames: {claimed}\nFrame Time: 0.0333333\n\n");
             let e = parse(&text, "bomb.bvh").unwrap_err();
-            assert_eq!(e.kind(), Some(ErrorKind::Truncated), "{e}");
-            assert!(e.to_string().contains("bomb.bvh") && e.to_string().contains("no channels"), "{e}");
+            assert_eq!(e.kind(), Some(kind), "{e}");
+            assert!(e.to_string().contains("bomb.bvh") && e.to_string().contains(says), "{e}");
         }
         let honest = format!("{hierarchy}Frames: 2\nFrame Time: 0.0333333\n\n\n");
         let b = parse(&honest, "rest.bvh").unwrap();
