@@ -3,8 +3,9 @@
 //!
 //! - **Pose** ([`StandingPose::from_sequences`]): the mean local rotation of every joint over the
 //!   *upright* frames (the head moves like standing or walking,
-//!   [`hmd2_infer::stature::upright_frames`], the same rule the stature estimate uses) of training
-//!   sequences. The root's rotation is taken relative to the head's yaw
+//!   [`hmd2_infer::stature::upright_frames`], the same rule the stature estimate uses) whose head
+//!   is within 10 cm of the sequence's 90th-percentile upright head height (sitting still moves
+//!   like standing too) of training sequences. The root's rotation is taken relative to the head's yaw
 //!   (`Rz(−yaw_head) · R_root`), so the pose faces wherever the head faces. Quaternions are
 //!   averaged by summing them sign-aligned to the first and normalising (the chordal mean).
 //! - **Skeleton**: the same rule as the models under each protocol (`paper`: the ground truth's
@@ -57,8 +58,14 @@ impl StandingPose {
                     detail: format!("{} has {} joints, the first {j}", s.name, s.gt.joints()),
                 });
             }
-            for (f, up) in stature::upright_frames(&s.T_world_head, &config).into_iter().enumerate() {
-                if !up || f >= s.gt.frames() {
+            let up = stature::upright_frames(&s.T_world_head, &config);
+            // Standing tall: within 10 cm of the sequence's 90th-percentile upright head height
+            // (sitting still also moves like standing).
+            let heights: Vec<f32> =
+                up.iter().zip(&s.T_world_head).filter(|(u, _)| **u).map(|(_, h)| h.translation.z).collect();
+            let tall = hmd2_core::metrics::percentile(&heights, 90.0) - 0.10;
+            for (f, up) in up.into_iter().enumerate() {
+                if !up || f >= s.gt.frames() || s.T_world_head[f].translation.z < tall {
                     continue;
                 }
                 let r = s.gt.frame_rotations(f);

@@ -752,6 +752,25 @@ mod tests {
     }
 
     #[test]
+    fn seat_contact_is_scored_on_the_sitting_frames_only() {
+        let mut s = sequence("samp_chair", "samp_chair", "samp", 4);
+        s.seat = Some(crate::sequences::Seat { category: "chair".into(), surface_z: 0.5 });
+        s.actions = Some(vec!["Walk".into(), "Sit".into(), "Sit".into(), "Walk".into()]);
+        // Every joint 3 cm higher than the ground truth (whose pelvis is at 1.0 m).
+        let lifted: Vec<Vec3> = s.gt_positions.iter().map(|p| *p + Vec3::Z * 0.03).collect();
+        let st = sequence_stats(&s, &lifted).unwrap();
+        assert_eq!(st.seat_frames, 2);
+        assert!((st.seat_contact_error_cm - 3.0).abs() < 1e-3, "{st:?}");
+        assert!((st.pelvis_above_seat_cm - 53.0).abs() < 1e-2, "{st:?}");
+        let m = metrics_of(&[vec![st]], &[0]);
+        assert!((m["seat_contact_error_cm"].mean - 3.0).abs() < 1e-3);
+        // Without a seat the metric is absent.
+        let plain = sequence("a", "walk", "old", 4);
+        let m = metrics_of(&[vec![sequence_stats(&plain, &plain.gt_positions).unwrap()]], &[0]);
+        assert!(!m.contains_key("seat_contact_error_cm"));
+    }
+
+    #[test]
     fn cell_drops_the_spread_of_identical_samples_only() {
         let mut m = Metrics::new();
         m.insert("same", MeanStd::of(&[7.53, 7.53 + 1e-7, 7.53]));

@@ -40,9 +40,11 @@ pub struct EvalSequence {
     pub gt_stature_m: f32,
 }
 
-/// A seat described by a sequence's `hmd2.json`:
-/// `"scene": {"kind": "samp", "category": "...", "seat_height_m": h}` (optionally `"floor_z_world"`
-/// beside it; otherwise the ground truth's floor). Sequences without one have no seat metric.
+/// A seat described by a sequence's `hmd2.json`'s `scene`: its surface is the floor plus
+/// `seat_above_floor_m` when given (what `hmd2 dataset --samp` writes beside `seat_height_m`,
+/// which it gives in world z), else the floor plus `seat_height_m`; the floor is the ground
+/// truth's ([`hmd2_data::floor_height`], the same definition the dataset uses). Sequences without
+/// either have no seat metric.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Seat {
     /// The prop category (`armchair`, `sofa`, …).
@@ -57,12 +59,16 @@ pub fn is_sitting(label: &str) -> bool {
 }
 
 /// The per-frame action labels of `hmd2.json`, resampled to `frames` frames by index
-/// proportion. Tolerant: `"actions"` (or `"action_labels"`) may be an array of strings (one
-/// per frame at any rate), `{"labels": [...]}`, or an object of per-frame scores by label
+/// proportion. Tolerant: `"actions"` (or `"action_labels"`), at the top level or in `"scene"`
+/// (where `hmd2 dataset --samp` writes it), may be an array of strings (one per frame at any
+/// rate), `{"fps": …, "labels": [...]}`, or an object of per-frame scores by label
 /// (`{"Sit": [0, 0.2, …], "Walk": […]}`, the highest score per frame wins); anything else is
 /// ignored (`None`).
 pub fn actions_of(meta: &serde_json::Value, frames: usize) -> Option<Vec<String>> {
-    let v = meta.get("actions").or_else(|| meta.get("action_labels"))?;
+    let scene = meta.get("scene");
+    let v = ["actions", "action_labels"]
+        .iter()
+        .find_map(|k| meta.get(*k).or_else(|| scene.and_then(|s| s.get(*k))).filter(|v| !v.is_null()))?;
     let v = v.get("labels").unwrap_or(v);
     let per_frame: Vec<String> = if let Some(a) = v.as_array() {
         a.iter().map(|x| x.as_str().map(String::from)).collect::<Option<Vec<_>>>()?
@@ -87,11 +93,13 @@ pub fn actions_of(meta: &serde_json::Value, frames: usize) -> Option<Vec<String>
 /// The seat of `hmd2.json`'s `scene` (see [`Seat`]), with `floor_z` the floor it stands on.
 pub fn seat_of(meta: &serde_json::Value, floor_z: f32) -> Option<Seat> {
     let scene = meta.get("scene")?;
-    let h = scene.get("seat_height_m")?.as_f64()? as f32;
-    let floor = scene.get("floor_z_world").and_then(|f| f.as_f64()).map_or(floor_z, |f| f as f32);
+    let h = scene
+        .get("seat_above_floor_m")
+        .and_then(|v| v.as_f64())
+        .or_else(|| scene.get("seat_height_m").and_then(|v| v.as_f64()))? as f32;
     h.is_finite().then(|| Seat {
         category: scene.get("category").and_then(|c| c.as_str()).unwrap_or("seat").to_string(),
-        surface_z: floor + h,
+        surface_z: floor_z + h,
     })
 }
 
@@ -322,7 +330,13 @@ mod tests {
         assert_eq!(seat_of(&samp, 0.1).unwrap(), Seat { category: "sofa".into(), surface_z: 0.55 });
         let lie = serde_json::json!({"scene": {"kind": "samp", "category": "sofa"}, "actions": ["Idle", "Liedown"]});
         assert_eq!(category_of("x", "sofa", &lie, actions_of(&lie, 4).as_deref()), "lie");
-        let step = serde_json::json!({"scene": {"kind": "samp", "category": "platform"}});
+        // What `hmd2 dataset --samp` writes: the labels inside `scene`, the seat in world z and
+        // above the floor.
+        let written = serde_json::json!({"scene": {"kind": "samp", "category": "chair", "seat_height_m": 1.3,
+            "seat_above_floor_m": 0.46, "actions": {"fps": 30.0, "labels": ["Walk", "Sit", "Sit"]}}});
+        assert_eq!(actions_of(&written, 3).unwrap(), ["Walk", "Sit", "Sit"]);
+        assert!((seat_of(&written, 0.84).unwrap().surface_z - 1.30).abs() < 1e-6);
+        let step = serde_json::json!({"scene": {"kind": "samp", "category": "platform", "actions": null}});
         assert_eq!(category_of("x", "platform", &step, None), "step");
         assert!(seat_of(&step, 0.0).is_none() && actions_of(&step, 10).is_none());
         let bandai = serde_json::json!({"content": "walk-turn-left", "actions": 7});
