@@ -200,7 +200,7 @@ fn finite(path: &Path, rec: &csv::StringRecord, v: f64, name: &str) -> Result<f3
         Ok(x)
     } else {
         let line = rec.position().map_or(0, |p| p.line());
-        let what = if v.is_finite() { format!("{v}, beyond the range of a 32-bit float") } else { v.to_string() };
+        let what = if v.is_finite() { format!("{v:e}, beyond the range of a 32-bit float") } else { v.to_string() };
         Err(Error::data(path, Location::Line(line), ErrorKind::NotFinite, format!("column `{name}` is {what}")))
     }
 }
