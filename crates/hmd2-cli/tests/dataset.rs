@@ -10,6 +10,19 @@ fn shared() -> Option<PathBuf> {
     p.is_dir().then_some(p)
 }
 
+/// Links a few Bandai-Namco clips (with their labels and the label lists) into `root/in/dataset-2`.
+fn link_clips(src: &Path, root: &Path, clips: &[&str]) {
+    let input = root.join("in/dataset-2");
+    std::fs::create_dir_all(input.join("data")).unwrap();
+    std::os::unix::fs::symlink(src.join("cfg"), input.join("cfg")).unwrap();
+    for c in clips {
+        for ext in ["bvh.gz", "json"] {
+            std::os::unix::fs::symlink(src.join(format!("data/{c}.{ext}")), input.join(format!("data/{c}.{ext}")))
+                .unwrap();
+        }
+    }
+}
+
 fn hmd2() -> Command {
     Command::new(env!("CARGO_BIN_EXE_hmd2"))
 }
@@ -25,15 +38,11 @@ fn dataset_and_eval_flags_work() {
         return;
     };
     let tmp = tempfile::tempdir().unwrap();
-    let input = tmp.path().join("in/dataset-2");
-    std::fs::create_dir_all(input.join("data")).unwrap();
-    std::os::unix::fs::symlink(src.join("cfg"), input.join("cfg")).unwrap();
-    for c in ["dataset-2_walk_normal_001", "dataset-2_walk_elderly_001", "dataset-2_walk_exhausted_001"] {
-        for ext in ["bvh.gz", "json"] {
-            std::os::unix::fs::symlink(src.join(format!("data/{c}.{ext}")), input.join(format!("data/{c}.{ext}")))
-                .unwrap();
-        }
-    }
+    link_clips(
+        &src,
+        tmp.path(),
+        &["dataset-2_walk_normal_001", "dataset-2_walk_elderly_001", "dataset-2_walk_exhausted_001"],
+    );
     let out = tmp.path().join("out");
     let o = hmd2()
         .args(["dataset", "--bvh"])
@@ -165,15 +174,7 @@ fn samp_clips_build_into_sequences_with_their_props() {
         return;
     }
     let tmp = tempfile::tempdir().unwrap();
-    let input = tmp.path().join("in/dataset-2");
-    std::fs::create_dir_all(input.join("data")).unwrap();
-    std::os::unix::fs::symlink(src.join("cfg"), input.join("cfg")).unwrap();
-    for c in ["dataset-2_walk_normal_001", "dataset-2_walk_elderly_001"] {
-        for ext in ["bvh.gz", "json"] {
-            std::os::unix::fs::symlink(src.join(format!("data/{c}.{ext}")), input.join(format!("data/{c}.{ext}")))
-                .unwrap();
-        }
-    }
+    link_clips(&src, tmp.path(), &["dataset-2_walk_normal_001", "dataset-2_walk_elderly_001"]);
     let samp_in = tmp.path().join("samp");
     for d in ["motion", "scene", "labels"] {
         std::fs::create_dir_all(samp_in.join(d)).unwrap();
