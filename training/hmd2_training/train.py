@@ -92,15 +92,15 @@ class Ranks:
     """The data-parallel group torchrun starts (RANK/WORLD_SIZE/LOCAL_RANK in the environment);
     one process without it."""
 
-    def __init__(self, device_kind: str):
+    def __init__(self, device: torch.device):
         self.world = int(os.environ.get("WORLD_SIZE", "1"))
         self.rank = int(os.environ.get("RANK", "0"))
-        self.local_rank = int(os.environ.get("LOCAL_RANK", "0"))
+        self.device = device  # where collective tensors live (NCCL takes CUDA tensors only)
         self.dist = None
         if self.world > 1:
             import torch.distributed as dist
             if not dist.is_initialized():
-                dist.init_process_group("nccl" if device_kind == "cuda" else "gloo")
+                dist.init_process_group("nccl" if device.type == "cuda" else "gloo")
             self.dist = dist
 
     def barrier(self):
@@ -119,7 +119,7 @@ class Ranks:
         """Rank 0's value of ``v`` (wall-clock decisions must agree across ranks)."""
         if not self.dist:
             return v
-        t = torch.tensor([v], dtype=torch.float64)
+        t = torch.tensor([v], dtype=torch.float64, device=self.device)
         self.dist.broadcast(t, 0)
         return float(t)
 
@@ -175,9 +175,8 @@ def encode_pc_features(ae: PCAutoencoder, split, chunk: int = 256, mirrored: boo
 
 def train(cfg: TrainConfig, pc_ae_dir=None):
     torch.set_num_threads(cfg.threads)
-    kind_requested = "cuda" if cfg.device == "cuda" or (cfg.device == "auto" and torch.cuda.is_available()) else "cpu"
-    ranks = Ranks(kind_requested)
-    device = resolve_device(cfg.device, ranks.local_rank)
+    device = resolve_device(cfg.device, int(os.environ.get("LOCAL_RANK", "0")))
+    ranks = Ranks(device)
     amp = device.type == "cuda" and bool(cfg.bf16)
     torch.manual_seed(cfg.seed)
     out = pathlib.Path(cfg.out)

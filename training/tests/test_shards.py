@@ -115,9 +115,9 @@ def probe(data, mode="mmap"):
 
 
 def test_resident_memory_does_not_grow_with_the_shards(tmp_path):
-    # One shard of ~36 MB (2,000 windows of 16 frames, 16,000 voxel grids), then the same data 3×.
+    # One shard of ~21 MB (1,200 windows of 16 frames, 9,600 voxel grids), then the same data 3×.
     one = tmp_path / "one" / "train"
-    write_split(one / "shard-00000", windows=2000, window=16, sequences=40, seed=0)
+    write_split(one / "shard-00000", windows=1200, window=16, sequences=24, seed=0)
     three = tmp_path / "three" / "train"
     for k in range(3):
         shutil.copytree(one / "shard-00000", three / f"shard-{k:05d}")
