@@ -107,7 +107,15 @@ impl EvalArgs {
 
 pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
     let config = args.config()?;
-    // Before the (long) runs, so that an unwritable report folder fails at once.
+    // Before the (long) runs, so that an unwritable or misplaced report folder fails at once: the
+    // report files must not be an input or lie inside one (docs/design.md §8); an earlier report
+    // in the folder is replaced, atomically.
+    let mut inputs: Vec<&std::path::Path> = vec![&args.sequences, &args.motion_encoder];
+    inputs.extend(args.split.as_deref());
+    inputs.extend(args.models.iter().map(PathBuf::as_path));
+    for name in ["report.json", "report.md"] {
+        hmd2_core::io::output::check_output(&args.report.join(name), &inputs, true)?;
+    }
     std::fs::create_dir_all(&args.report).with_context(|| format!("creating {}", args.report.display()))?;
     let mut bars = Bars::default();
     let evaluation = hmd2_eval::evaluate(&config, &mut bars).context("evaluating")?;

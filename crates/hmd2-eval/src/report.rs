@@ -444,9 +444,14 @@ fn cell(m: &Metrics, k: &str) -> String {
 pub fn write(dir: &Path, r: &Report) -> Result<()> {
     let json_path = dir.join("report.json");
     let json = serde_json::to_string_pretty(r).map_err(EvalError::json(&json_path))?;
-    std::fs::write(&json_path, json + "\n").map_err(EvalError::io(&json_path))?;
+    // Atomically (docs/design.md §8): a failed write leaves the previous report, never half a file.
+    let atomic = |path: &Path, text: String| {
+        hmd2_core::io::output::write_atomic(path, |w| std::io::Write::write_all(w, text.as_bytes()))
+            .map_err(|e| EvalError::io(path)(std::io::Error::other(e)))
+    };
+    atomic(&json_path, json + "\n")?;
     let md_path = dir.join("report.md");
-    std::fs::write(&md_path, markdown(r)).map_err(EvalError::io(&md_path))
+    atomic(&md_path, markdown(r))
 }
 
 /// `report.md`: the models table, top 5 %, sweeps, per style and per content.
