@@ -47,7 +47,9 @@
 //!   `σ_h² = (2 cm/√12)² + ((p95 − p85)/2)² / n_s`: the floor layer's width and how much the
 //!   upper head heights scatter, over `n_s` = upright seconds (one independent sample per second).
 //! - An estimate outside [`StatureConfig::range_m`] (1.2–2.3 m) is not used: the default is,
-//!   with a note saying why.
+//!   with a note saying why. Sitting still also moves like standing: the percentile keeps a seated
+//!   stretch out, but a recording in which the wearer never stands reads the seated head height
+//!   (a short estimate); give the stature then.
 //!
 //! Units: metres, seconds; world Z up (the SLAM world, gravity-aligned).
 //!
