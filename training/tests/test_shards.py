@@ -52,14 +52,17 @@ def test_training_on_shards_computes_the_same_steps(tmp_path):
     data = write_tensors(tmp_path / "t", seed=2)
     for split in ("train", "val"):
         shard_split(data / split, tmp_path / "s" / split, windows_per_shard=10)
-    logs = []
-    for d in (data, tmp_path / "s"):
-        out = tmp_path / f"run-{d.name}"
-        train(TrainConfig(data=str(d), out=str(out), kind="diffusion_nopc", batch=6, max_steps=3, log_every=1,
-                          mirror=0.5, position_loss=0.5, device="cpu",
-                          model=ModelConfig(width=32, layers=1, heads=2, encoder_hidden=32, pc_dim=0)))
-        logs.append([json.loads(l) for l in (out / "log.jsonl").read_text().splitlines()])
-    assert [r["loss"] for r in logs[0]] == [r["loss"] for r in logs[1]]
+    logs = {}
+    for sampler in ("iid", "epoch"):
+        for d in (data, tmp_path / "s"):
+            out = tmp_path / f"run-{d.name}-{sampler}"
+            train(TrainConfig(data=str(d), out=str(out), kind="diffusion_nopc", batch=6, max_steps=3, log_every=1,
+                              mirror=0.5, position_loss=0.5, device="cpu", sampler=sampler,
+                              model=ModelConfig(width=32, layers=1, heads=2, encoder_hidden=32, pc_dim=0)))
+            logs[sampler, d.name] = [json.loads(l)["loss"] for l in (out / "log.jsonl").read_text().splitlines()]
+    for sampler in ("iid", "epoch"):
+        assert logs[sampler, data.name] == logs[sampler, "s"], sampler
+    assert logs["iid", "s"] != logs["epoch", "s"]  # the sampler does change the batches
 
 
 def test_epoch_order_is_a_deterministic_shuffle_across_ranks():
