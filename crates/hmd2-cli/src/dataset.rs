@@ -126,6 +126,12 @@ impl Progress for Bars {
 }
 
 pub fn run(args: &DatasetArgs) -> anyhow::Result<()> {
+    // Before any clip is built: the output folder must not be an input or lie inside one (a
+    // dataset written into the mocap folder would be read back as clips; docs/design.md §8). A
+    // rebuild into the same folder replaces its files, as before.
+    let mut inputs: Vec<&std::path::Path> = vec![&args.bvh];
+    inputs.extend(args.samp.as_deref());
+    hmd2_core::io::output::check_output(&args.out.join("split.json"), &inputs, true)?;
     hmd2_data::build_dataset(&args.options(), &mut Bars::default())
         .with_context(|| format!("building the dataset from {} into {}", args.bvh.display(), args.out.display()))?;
     Ok(())

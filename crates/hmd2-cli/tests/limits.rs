@@ -52,3 +52,22 @@ fn samples_beyond_the_limit_fail_before_any_work() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("samples 10000 exceeds the limit of 100") && err.contains("--max-samples"), "{err}");
 }
+
+/// Output safety (docs/design.md §8) of `hmd2 dataset`: never into its mocap input folder.
+#[test]
+fn dataset_output_inside_the_mocap_folder_is_refused_before_any_clip() {
+    let d = tempfile::tempdir().unwrap();
+    std::fs::write(d.path().join("clip.bvh"), BVH).unwrap();
+    let o = hmd2()
+        .args(["dataset", "--bvh"])
+        .arg(d.path())
+        .arg("--out")
+        .arg(d.path().join("built"))
+        .env("RUST_BACKTRACE", "0")
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("inside the input folder"), "{err}");
+    assert!(!d.path().join("built").exists());
+}
