@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 RUNTIME_STAMP := $(VENV)/.runtime-installed
 
-.PHONY: demo test venv runtime-venv lint rust-test py-test golden viewer viewer-screenshot
+.PHONY: demo test venv runtime-venv lint rust-test py-test golden viewer viewer-screenshot header
 
 # The demo and the viewer need only ONNX Runtime; the tests and training add PyTorch on top.
 $(RUNTIME_STAMP): training/requirements-runtime.txt
@@ -41,6 +41,11 @@ py-test: venv
 	cd training && ORT_DYLIB_PATH=$(ORT_LIB) ../$(PY) -m pytest -q
 
 test: lint rust-test py-test
+
+# Regenerate include/hmd2.h after a change of the C API in crates/hmd2-ffi (make test fails until
+# then: crates/hmd2-ffi/tests/header.rs compares the committed header with the code).
+header:
+	HMD2_BLESS_HEADER=1 cargo test -p hmd2-ffi --test header
 
 # Rewrite tests/golden/ after a deliberate change of a definition in hmd2-core.
 golden:

@@ -28,39 +28,45 @@ fn the_head_joint_is_within_1_mm_of_the_pushed_head_in_every_set() {
     let mut times = Vec::new();
     let (mut checked, mut active) = (0, 0);
     let mut worst = 0.0f32;
+    let mut check = |tq: i64, pq: hmd2_core::Iso3| {
+        let want = (stage * (pq * T_device_head)).translation;
+        for set in Hmd2JointSet::all() {
+            let mut out = vec![Hmd2JointLocation::default(); t.joint_count(set)];
+            let mut info = Hmd2LocateInfo::default();
+            t.locate(tq, set, &mut out, &mut info).unwrap();
+            checked += 1;
+            if info.is_active == 0 {
+                assert!(out.iter().all(|j| j.location_flags == 0));
+                continue;
+            }
+            active += 1;
+            let hi = head_index(&t, set);
+            assert_eq!(out[hi].location_flags, 0xF, "the head is valid and tracked");
+            worst = worst.max(out[hi].pose.to_iso().translation.distance(want));
+            assert_eq!(info.head_extrapolation_ns, 0);
+            for (k, j) in out.iter().enumerate() {
+                if k != hi {
+                    assert_ne!(j.location_flags & 0xC, 0xC, "only the head is tracked");
+                }
+            }
+        }
+    };
     for (i, p) in poses.iter().enumerate() {
         let t_ns = 5 * NS + i as i64 * NS / 60 + (i as i64 % 3) * 1_000_000;
         t.push_head_pose(t_ns, *p, 1.0).unwrap();
         times.push((t_ns, *p));
         if i % 7 == 0 {
-            // The newest sample, and one 200 ms back (inside the finalised frames later on).
-            for &(tq, pq) in [times[times.len() - 1], times[times.len().saturating_sub(12)]].iter() {
-                let want = (stage * (pq * T_device_head)).translation;
-                for set in Hmd2JointSet::all() {
-                    let mut out = vec![Hmd2JointLocation::default(); t.joint_count(set)];
-                    let mut info = Hmd2LocateInfo::default();
-                    t.locate(tq, set, &mut out, &mut info).unwrap();
-                    checked += 1;
-                    if info.is_active == 0 {
-                        assert!(out.iter().all(|j| j.location_flags == 0));
-                        continue;
-                    }
-                    active += 1;
-                    let h = &out[head_index(&t, set)];
-                    assert_eq!(h.location_flags, 0xF, "the head is valid and tracked");
-                    let got = h.pose.to_iso().translation;
-                    worst = worst.max(got.distance(want));
-                    assert_eq!(info.head_extrapolation_ns, 0);
-                    for (k, j) in out.iter().enumerate() {
-                        if k != head_index(&t, set) {
-                            assert_ne!(j.location_flags & 0xC, 0xC, "only the head is tracked");
-                        }
-                    }
-                }
-            }
+            // While streaming: the newest sample (past the finalised frames).
+            check(t_ns, *p);
         }
+        // Paced so that the worker finalises frames while the queries run.
+        std::thread::sleep(std::time::Duration::from_millis(2));
     }
     t.flush().unwrap();
+    // After the flush: every frame finalised; the head at every 5th pushed sample's time.
+    for &(tq, pq) in times.iter().step_by(5) {
+        check(tq, pq);
+    }
     eprintln!("{checked} queries, {active} with a body; head joint vs pushed head: at most {worst:e} m");
     assert!(active > 200, "{active} queries had a body");
     assert!(worst < 1e-3, "the head joint is {worst} m from the pushed head");
