@@ -77,9 +77,9 @@ pub use hmd2_core::skeleton::{ANKLE_FRACTION, HEAD_JOINT_FRACTION};
 /// the points) / (the ground-truth skeleton's [`straight_head_height`]): 1.040 over the 152 of
 /// 304 `train`-split sequences of `data/bandai-v2` (`hmd2 dataset … --trajectory-noise --split
 /// v2`, Bandai-Namco) that had an estimate (the others run or are under 1 s upright); above 1
-/// because that data's floor is at the planted toe joint, below the ankle. Measured again by
-/// `cargo run --release -p hmd2-eval --example stature_calibration -- data/bandai-v2`
-/// (docs/journal/2026-12-18-wearer-unknown.md).
+/// because that data's floor is at the planted toe joint, below the ankle. On the finished build,
+/// `cargo run --release -p hmd2-eval --example stature_calibration -- data/bandai-v2 400` gives
+/// 1.0404 (343 of 400 training sequences; docs/journal/2026-12-18-wearer-unknown.md).
 pub const STANDING_RATIO: f32 = 1.040;
 /// Spread (1.4826 · MAD) of that ratio over the same sequences (5th–95th percentile 1.006–1.056).
 pub const STANDING_RATIO_SPREAD: f32 = 0.011;
