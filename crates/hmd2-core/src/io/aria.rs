@@ -215,26 +215,7 @@ fn csv_reader<R: Read>(input: R, max_line_bytes: usize) -> csv::Reader<LineLimit
         .from_reader(LineLimited::new(input, max_line_bytes))
 }
 
-/// Limits on a trajectory's timing (docs/design.md §8): values real recordings never reach, so
-/// that a corrupt timestamp is an error naming the file and the row instead of a multi-GB
-/// resampling buffer (a 30-day jump inside an 11 s recording once made the 60 Hz resampler
-/// allocate ~5 GB) or minutes of silent work. Each can be raised.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct TrajectoryLimits {
-    /// The longest gap between two consecutive rows, seconds (default 60: MPS writes ~1 kHz).
-    pub max_gap_s: f64,
-    /// The longest span from the first row to the last, seconds (default 24 h).
-    pub max_span_s: f64,
-    /// The lowest median rate, Hz (default 5): timestamps in nanoseconds read as microseconds
-    /// give a 1 kHz recording a median rate of 1 Hz.
-    pub min_median_rate_hz: f64,
-}
-
-impl Default for TrajectoryLimits {
-    fn default() -> Self {
-        Self { max_gap_s: 60.0, max_span_s: 24.0 * 3600.0, min_median_rate_hz: 5.0 }
-    }
-}
+pub use crate::io::limits::TrajectoryLimits;
 
 /// Reads `closed_loop_trajectory.csv` (or `.csv.gz`) within the [`TrajectoryLimits`] in force
 /// ([`crate::io::limits::limits`]).

@@ -23,7 +23,6 @@ use std::path::{Path, PathBuf};
 use std::sync::RwLock;
 
 use crate::error::{Error, ErrorKind, Location};
-use crate::io::aria::TrajectoryLimits;
 
 /// The limits every reader applies. Each default is far above real data (the numbers in
 /// brackets are the largest of the real samples and datasets hmd2 reads).
@@ -182,6 +181,27 @@ pub fn line_limit_error(path: impl Into<PathBuf>, l: &LineTooLong) -> Error {
             l.max
         ),
     )
+}
+
+/// Limits on a trajectory's timing (docs/design.md §8): values real recordings never reach, so
+/// that a corrupt timestamp is an error naming the file and the row instead of a multi-GB
+/// resampling buffer (a 30-day jump inside an 11 s recording once made the 60 Hz resampler
+/// allocate ~5 GB) or minutes of silent work. Each can be raised.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrajectoryLimits {
+    /// The longest gap between two consecutive rows, seconds (default 60: MPS writes ~1 kHz).
+    pub max_gap_s: f64,
+    /// The longest span from the first row to the last, seconds (default 24 h).
+    pub max_span_s: f64,
+    /// The lowest median rate, Hz (default 5): timestamps in nanoseconds read as microseconds
+    /// give a 1 kHz recording a median rate of 1 Hz.
+    pub min_median_rate_hz: f64,
+}
+
+impl Default for TrajectoryLimits {
+    fn default() -> Self {
+        Self { max_gap_s: 60.0, max_span_s: 24.0 * 3600.0, min_median_rate_hz: 5.0 }
+    }
 }
 
 #[cfg(test)]
