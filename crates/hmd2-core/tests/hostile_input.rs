@@ -262,3 +262,44 @@ fn a_glb_node_cycle_is_an_error_not_an_endless_walk() {
         Ok(m) => panic!("a cycle read as {} joints", m.joints()),
     }
 }
+
+#[test]
+fn timestamps_near_the_ends_of_i64_never_overflow() {
+    let text = format!("{TRAJ_HEADER}-9000000000000000000,0,0,0,0,0,0,1\n9000000000000000000,0,0,0,0,0,0,1\n");
+    let t = hmd2_core::io::aria::read_trajectory_from_reader(text.as_bytes(), Path::new("ends.csv")).unwrap();
+    assert!((t.duration_s() - 1.8e13).abs() < 1e3, "{}", t.duration_s());
+    assert!(t.times_s()[1] > 0.0);
+    // Through the file reader, the span limit refuses it, naming the file.
+    let d = tempfile::tempdir().unwrap();
+    let p = write(d.path(), "closed_loop_trajectory.csv", text.as_bytes());
+    let e = read_trajectory(&p).unwrap_err();
+    assert_eq!(e.kind(), Some(ErrorKind::Limit), "{e}");
+    assert!(e.to_string().contains("closed_loop_trajectory.csv"), "{e}");
+}
+
+#[test]
+fn an_npy_header_nested_20_deep_is_refused_at_once() {
+    // npyz's header parser took 55 s on this 128-byte header (found by the motion_npz fuzz target).
+    let mut header = format!("{{'descr': '<f8', 'fortran_order': False, 'shape': {} }}", "(1, ".repeat(20));
+    while !(10 + header.len() + 1).is_multiple_of(64) {
+        header.push(' ');
+    }
+    header.push('\n');
+    let mut npy = b"\x93NUMPY\x01\x00".to_vec();
+    npy.extend((header.len() as u16).to_le_bytes());
+    npy.extend(header.as_bytes());
+    let d = tempfile::tempdir().unwrap();
+    let p = write(d.path(), "motion.npz", &stored_zip(&[("parents.npy", npy)]));
+    let t = Instant::now();
+    let e = hmd2_core::io::motion_npz::read_motions_npz(&p).unwrap_err();
+    assert!(e.to_string().contains("nests brackets") && e.to_string().contains("parents"), "{e}");
+    assert!(t.elapsed().as_secs_f64() < 1.0, "{:?}", t.elapsed());
+}
+
+#[test]
+fn a_glb_channel_with_an_unknown_target_path_is_an_error_not_a_panic() {
+    // gltf 1.4.1 unwrapped the invalid path inside read_outputs (found by the glb fuzz target).
+    let json = r#"{"asset":{"version":"2.0"},"nodes":[{"name":"Hips"}],"accessors":[{"componentType":5126,"count":1,"type":"SCALAR"}],"animations":[{"samplers":[{"input":0,"output":0}],"channels":[{"sampler":0,"target":{"node":0,"path":"rotatiom"}}]}]}"#;
+    let e = hmd2_core::io::gltf::glb_to_motion(&glb(json), Path::new("path.glb")).unwrap_err();
+    assert!(e.to_string().contains("path.glb"), "{e}");
+}

@@ -44,14 +44,16 @@ impl Trajectory {
 
     /// Seconds since the first sample.
     pub fn times_s(&self) -> Vec<f64> {
-        let t0 = self.timestamps_us.first().copied().unwrap_or(0);
-        self.timestamps_us.iter().map(|&t| (t - t0) as f64 * 1e-6).collect()
+        // In 128 bits: timestamps anywhere in i64 never overflow (±9e18 once printed a negative
+        // duration).
+        let t0 = self.timestamps_us.first().copied().unwrap_or(0) as i128;
+        self.timestamps_us.iter().map(|&t| (t as i128 - t0) as f64 * 1e-6).collect()
     }
 
     /// Seconds from the first sample to the last (0 with fewer than two).
     pub fn duration_s(&self) -> f64 {
         match (self.timestamps_us.first(), self.timestamps_us.last()) {
-            (Some(a), Some(b)) => (b - a) as f64 * 1e-6,
+            (Some(&a), Some(&b)) => (b as i128 - a as i128) as f64 * 1e-6,
             _ => 0.0,
         }
     }

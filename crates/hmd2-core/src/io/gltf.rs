@@ -507,12 +507,25 @@ fn check_references(root: &json::Root) -> std::result::Result<(), String> {
             in_range(&format!("skin {k}'s joint"), j.value(), nodes)?;
         }
     }
+    for (k, acc) in root.accessors.iter().enumerate() {
+        if !matches!(acc.component_type, Valid(_)) || !matches!(acc.type_, Valid(_)) {
+            return Err(format!("accessor {k}'s component type or type is not one glTF defines"));
+        }
+    }
     for (a, anim) in root.animations.iter().enumerate() {
         for (c, ch) in anim.channels.iter().enumerate() {
+            // gltf 1.4.1 unwraps the target path when reading the outputs (an unknown path
+            // string panicked there; fuzzing found it).
+            if !matches!(ch.target.path, Valid(_)) {
+                return Err(format!("animation {a} channel {c}'s target path is not one glTF defines"));
+            }
             in_range(&format!("animation {a} channel {c}'s target node"), ch.target.node.value(), nodes)?;
             in_range(&format!("animation {a} channel {c}'s sampler"), ch.sampler.value(), anim.samplers.len())?;
         }
         for (k, smp) in anim.samplers.iter().enumerate() {
+            if !matches!(smp.interpolation, Valid(_)) {
+                return Err(format!("animation {a} sampler {k}'s interpolation is not one glTF defines"));
+            }
             in_range(&format!("animation {a} sampler {k}'s input"), smp.input.value(), root.accessors.len())?;
             in_range(&format!("animation {a} sampler {k}'s output"), smp.output.value(), root.accessors.len())?;
         }

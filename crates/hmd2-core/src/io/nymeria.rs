@@ -131,11 +131,63 @@ fn read_values<R: Read>(path: &Path, key: &str, npy: NpyFile<R>) -> Result<Vec<f
     Err(Error::data(path, field(key), ErrorKind::Syntax, format!("unsupported dtype {}", npy.dtype().descr())))
 }
 
+/// The deepest bracket nesting an npy header of a plain array needs (`{'shape': (3, 4)}`: 2).
+const MAX_NPY_HEADER_DEPTH: usize = 4;
+
+/// Checks an array's npy header before npyz parses it: npyz's parser backtracks, and its time grows
+/// ~2.2× per level of nested parentheses (a 100-byte header `'shape': (1, (1, (1, …` took 55 s at
+/// depth 20; fuzzing found it). Headers over 64 KiB or nested deeper than a plain array's are
+/// refused. Anything else odd is left for npyz to report.
+fn check_npy_header<R: Read + Seek>(archive: &mut NpzArchive<R>, path: &Path, key: &str) -> Result<()> {
+    let name = npyz::npz::file_name_from_array_name(key);
+    let Ok(entry) = archive.zip_archive().by_name(&name) else { return Ok(()) };
+    let mut head = Vec::with_capacity(12);
+    if entry.take(12).read_to_end(&mut head).is_err() || head.len() < 12 || !head.starts_with(b"\x93NUMPY") {
+        return Ok(());
+    }
+    let (len, start) = if head[6] == 1 {
+        (u16::from_le_bytes([head[8], head[9]]) as usize, 10)
+    } else {
+        (u32::from_le_bytes([head[8], head[9], head[10], head[11]]) as usize, 12)
+    };
+    if len > 1 << 16 {
+        return Err(Error::data(
+            path,
+            field(key),
+            ErrorKind::Limit,
+            format!("npy header of {len} bytes (at most 65536)"),
+        ));
+    }
+    let Ok(entry) = archive.zip_archive().by_name(&name) else { return Ok(()) };
+    let mut header = Vec::with_capacity(start + len);
+    let _ = entry.take((start + len) as u64).read_to_end(&mut header);
+    let mut depth = 0usize;
+    for &b in header.get(start..).unwrap_or(&[]) {
+        match b {
+            b'(' | b'[' | b'{' => {
+                depth += 1;
+                if depth > MAX_NPY_HEADER_DEPTH {
+                    return Err(Error::data(
+                        path,
+                        field(key),
+                        ErrorKind::Syntax,
+                        format!("npy header nests brackets deeper than {MAX_NPY_HEADER_DEPTH} levels"),
+                    ));
+                }
+            }
+            b')' | b']' | b'}' => depth = depth.saturating_sub(1),
+            _ => {}
+        }
+    }
+    Ok(())
+}
+
 pub(crate) fn read_array<R: Read + Seek>(
     archive: &mut NpzArchive<R>,
     path: &Path,
     key: &str,
 ) -> Result<Option<Array<f64>>> {
+    check_npy_header(archive, path, key)?;
     let npy = archive
         .by_name(key)
         .map_err(|e| Error::data(path, field(key), ErrorKind::Syntax, format!("cannot open the array: {e}")))?;
