@@ -44,7 +44,9 @@ fn build() -> PathBuf {
         // same target folder: target/<profile>/deps/c_example-… → target/<profile>).
         let libdir = std::env::current_exe().unwrap().parent().unwrap().parent().unwrap().to_path_buf();
         let mut cargo = Command::new(env!("CARGO"));
-        cargo.args(["build", "-p", "hmd2-ffi", "--lib"]).current_dir(checkout());
+        // `--tests`: the same feature set as `cargo test`, so the rlib the tests and doctests link
+        // is not rebuilt differently.
+        cargo.args(["build", "-p", "hmd2-ffi", "--lib", "--tests"]).current_dir(checkout());
         if libdir.file_name().is_some_and(|n| n == "release") {
             cargo.arg("--release");
         }
