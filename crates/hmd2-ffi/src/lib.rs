@@ -57,7 +57,7 @@
 //! let dir = checkout.join("crates/hmd2-infer/tests/data/tiny-diffusion");
 //! let tracker = LiveTracker::new(&dir, &LiveConfig { latency: Some(10), ..Default::default() }).unwrap();
 //! // Two seconds standing still, 1.6 m above the floor, at 90 Hz.
-//! let pose = hmd2_core::Iso3::new(glam::Quat::IDENTITY, glam::Vec3::new(0.0, 0.0, 1.6));
+//! let pose = hmd2_ffi::Iso3::new(hmd2_ffi::glam::Quat::IDENTITY, hmd2_ffi::glam::Vec3::new(0.0, 0.0, 1.6));
 //! for i in 0..180i64 {
 //!     tracker.push_head_pose(i * 1_000_000_000 / 90, pose, 1.0).unwrap();
 //! }
@@ -87,6 +87,9 @@ use std::path::PathBuf;
 use glam::Vec3;
 
 pub use error::{FfiError, Result};
+/// The pose type [`LiveTracker::push_head_pose`] takes and glam, re-exported so that a Rust
+/// caller's types are always the ones this crate was built with.
+pub use hmd2_core::{glam, Iso3};
 pub use joints::Hmd2JointSet;
 pub use live::{stature, unit, y_up, LiveConfig, LiveTracker, MAX_HEAD_EXTRAPOLATION_S, MAX_JOINTS};
 
